@@ -12,6 +12,10 @@ from mimictouch_drake import DIAGRAMS_DIR
 
 DEFAULT_SCENARIO_FILE = DIAGRAMS_DIR / "insertion.yaml"
 
+# Commands of the learning and evaluation stages live in their own modules, each with
+# `add_commands(commands, add_scenario_arguments, load_scenario)` adding its subparsers.
+_COMMAND_MODULES: tuple[str, ...] = ()
+
 
 def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario_file", default=str(DEFAULT_SCENARIO_FILE),
@@ -226,6 +230,11 @@ def MakeParser() -> argparse.ArgumentParser:
     info.add_argument("file", help="dataset file (.h5)")
     info.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
     info.set_defaults(run=_dataset_info)
+
+    import importlib
+
+    for name in _COMMAND_MODULES:
+        importlib.import_module(name).add_commands(commands, _add_scenario_arguments, _load)
     return parser
 
 
