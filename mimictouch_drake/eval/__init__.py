@@ -1,0 +1,1 @@
+"""Evaluation: closed-loop rollouts, offline metrics, ablations and reports."""

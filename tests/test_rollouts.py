@@ -1,0 +1,139 @@
+"""Rollouts: the open-loop baseline, the Wilson interval, parallel = serial, same seed = same result."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.analysis import Simulator
+
+from mimictouch_drake.actions import DeltaPoseBetween
+from mimictouch_drake.data.dataset import Trajectory, write_dataset
+from mimictouch_drake.eval.rollouts import (Evaluate, FailureReason, PolicySpec, RolloutScenario,
+                                            WilsonInterval)
+from mimictouch_drake.scenario import LoadScenario
+from mimictouch_drake.station import StartPose
+from mimictouch_drake.success import InsertionOutcome
+from mimictouch_drake.systems.open_loop_policy import OpenLoopPolicy
+
+
+def _trajectory(poses, rate_hz=15.0) -> Trajectory:
+    T = len(poses)
+    X = np.stack([p.GetAsMatrix4() for p in poses])
+    actions = np.zeros((T, 6))
+    for k in range(T - 1):
+        actions[k] = DeltaPoseBetween(poses[k], poses[k + 1])
+    return Trajectory(time=np.arange(T) / rate_hz, X_WE=X, tactile=np.zeros((T, 4, 4, 3), np.uint8),
+                      audio=np.zeros((T, 8), np.float32), action=actions,
+                      serial=np.arange(T, dtype=np.int64), phase=np.zeros(T, np.int8),
+                      source="human", outcome="success", scenario="Default", seed=0,
+                      rate_hz=rate_hz)
+
+
+def _descent(n=12, step=0.004) -> list[RigidTransform]:
+    """A demo going down and a little sideways, turning a little about z."""
+    X0 = RigidTransform(RollPitchYaw(np.pi, 0, 0), [0.5, 0.0, 0.22])
+    return [RigidTransform(RollPitchYaw(np.pi, 0, 0.01 * k), X0.translation() + [0.001 * k, 0, -step * k])
+            for k in range(n)]
+
+
+def test_wilson_interval_matches_the_textbook_values():
+    assert WilsonInterval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    assert WilsonInterval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
+    low, high = WilsonInterval(25, 25)
+    assert high == pytest.approx(1.0) and low == pytest.approx(0.8668, abs=1e-4)
+    with pytest.raises(ValueError, match="successes"):
+        WilsonInterval(3, 2)
+
+
+def test_open_loop_policy_replays_one_action_per_step_then_zeros():
+    traj = _trajectory(_descent(n=5))
+    policy = OpenLoopPolicy.FromTrajectory(traj)
+    simulator = Simulator(policy)
+    context = simulator.get_mutable_context()
+    policy.get_input_port(0).FixValue(context, RigidTransform([9.0, 9.0, 9.0]))  # never read
+    simulator.Initialize()
+    seen = []
+    for k in range(7):
+        simulator.AdvanceTo((k + 0.5) / 15.0)
+        seen.append(policy.GetOutputPort("action").Eval(context).copy())
+    np.testing.assert_array_equal(np.array(seen[:5]), traj.action)
+    np.testing.assert_array_equal(np.array(seen[5:]), np.zeros((2, 6)))
+    # A reset context replays from the start.
+    context.SetTime(0.0)
+    context.SetDiscreteState(policy.CreateDefaultContext().get_discrete_state())
+    simulator.Initialize()
+    simulator.AdvanceTo(0.5 / 15.0)
+    np.testing.assert_array_equal(policy.GetOutputPort("action").Eval(context), traj.action[0])
+
+
+def test_open_loop_policy_refuses_another_rate_and_bad_actions():
+    with pytest.raises(ValueError, match="5.0 Hz"):
+        OpenLoopPolicy.FromTrajectory(_trajectory(_descent(n=4), rate_hz=5.0))
+    with pytest.raises(ValueError, match=r"\(T, 6\)"):
+        OpenLoopPolicy(actions=np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="finite"):
+        OpenLoopPolicy(actions=np.full((2, 6), np.nan))
+
+
+def test_failure_reasons_name_what_went_wrong():
+    def reason(**kw):
+        o = InsertionOutcome(**{"success": False, "peg_depth_m": 0.0, "lateral_offset_m": 0.0,
+                                "in_grasp": True, "actions": 50, **kw})
+        return FailureReason(o, hole_radius=0.02, success_depth=0.03, max_actions=100)
+
+    assert reason(success=True, peg_depth_m=0.035) == "success"
+    assert reason(in_grasp=False) == "peg moved in the grasp"
+    assert reason(lateral_offset_m=0.03) == "missed the hole"
+    assert reason(peg_depth_m=0.01) == "not deep enough"
+
+
+def test_rollout_seeds_randomize_the_start(scenario_file):
+    scenario = LoadScenario(filename=scenario_file, scenario_name="Default")
+    starts = [StartPose(RolloutScenario(scenario, s)).translation() for s in (7, 8, 7)]
+    np.testing.assert_array_equal(starts[0], starts[2])
+    assert np.linalg.norm(starts[0] - starts[1]) > 1e-3
+    assert scenario.start.seed == 0  # the caller's scenario is left as it was
+
+
+def test_evaluate_refuses_bad_input(tmp_path, scenario_file):
+    scenario = LoadScenario(filename=scenario_file, scenario_name="Default")
+    with pytest.raises(ValueError, match="expected one of"):
+        Evaluate(scenario, PolicySpec("vinn"), n=1, seed=0)
+    with pytest.raises(ValueError, match="--demo"):
+        Evaluate(scenario, PolicySpec("openloop"), n=1, seed=0)
+    with pytest.raises(ValueError, match="does not exist"):
+        Evaluate(scenario, PolicySpec("openloop", demo=str(tmp_path / "none.h5")), n=1, seed=0)
+    with pytest.raises(ValueError, match="--encoders"):
+        Evaluate(scenario, PolicySpec("knn", library=str(tmp_path / "lib")), n=1, seed=0)
+    demo = write_dataset(tmp_path / "demo.h5", [_trajectory(_descent())])
+    with pytest.raises(ValueError, match="n: the number of rollouts"):
+        Evaluate(scenario, PolicySpec("openloop", demo=str(demo)), n=0, seed=0)
+    with pytest.raises(ValueError, match="no demo_index 3"):
+        Evaluate(scenario, PolicySpec("openloop", demo=str(demo), demo_index=3), n=1, seed=0,
+                 processes=1, progress=False)
+
+
+@pytest.mark.slow
+def test_parallel_rollouts_equal_serial_ones_and_the_csv_holds_them(tmp_path, scenario_file):
+    scenario = LoadScenario(filename=scenario_file, scenario_name="Default",
+                            scenario_text="{controller: {max_actions: 15}}")
+    demo = write_dataset(tmp_path / "demo.h5", [_trajectory(_descent())])
+    spec = PolicySpec("openloop", demo=str(demo))
+    serial = Evaluate(scenario, spec, n=2, seed=5, processes=1, progress=False)
+    parallel = Evaluate(scenario, spec, n=2, seed=5, processes=2, csv_path=tmp_path / "out.csv",
+                        progress=False)
+    assert [o.seed for o in parallel.outcomes] == [5, 6]
+    assert parallel.outcomes == serial.outcomes  # every field but the wall time
+    # Different starts end in different places: the seeds are really used.
+    assert serial.outcomes[0].lateral_offset_m != serial.outcomes[1].lateral_offset_m
+    rows = list(csv.DictReader(open(tmp_path / "out.csv")))
+    assert [int(r["seed"]) for r in rows] == [5, 6]
+    assert [float(r["peg_depth_m"]) for r in rows] == [o.peg_depth_m for o in serial.outcomes]
+    assert {r["reason"] for r in rows} <= {"success", "missed the hole", "not deep enough",
+                                           "peg moved in the grasp"}
+    summary = parallel.summary()
+    assert summary["n"] == 2 and summary["successes"] == 0
+    assert summary["ci_low"] == 0.0 and 0 < summary["ci_high"] < 1
