@@ -4,7 +4,8 @@ import h5py
 import numpy as np
 import pytest
 
-from mimictouch_drake.data import dataset as ds
+from mimictouch_drake.data import dataset_writing
+from mimictouch_drake.data import schema as ds
 from mimictouch_drake.data.dataset import (DatasetError, Trajectory, append_trajectories,
                                            dataset_info, read_dataset, write_dataset)
 from mimictouch_drake.data.raw_streams import RawStreams
@@ -234,7 +235,7 @@ def test_append_failing_midway_leaves_the_old_file(tmp_path, monkeypatch):
     path = write_dataset(tmp_path / "d.h5", [make_traj(0)])
     before = path.read_bytes()
     calls = []
-    original = ds._write_trajectory
+    original = dataset_writing._write_trajectory
 
     def flaky(group, traj):
         calls.append(1)
@@ -242,14 +243,14 @@ def test_append_failing_midway_leaves_the_old_file(tmp_path, monkeypatch):
             raise RuntimeError("disk full")
         original(group, traj)
 
-    monkeypatch.setattr(ds, "_write_trajectory", flaky)
+    monkeypatch.setattr(dataset_writing, "_write_trajectory", flaky)
     with pytest.raises(RuntimeError, match="disk full"):
         append_trajectories(path, [make_traj(1), make_traj(2)])
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["d.h5"]  # no temporary left behind
     bad = make_traj(3)
     bad.source = "wizard"
-    monkeypatch.setattr(ds, "_write_trajectory", original)
+    monkeypatch.setattr(dataset_writing, "_write_trajectory", original)
     with pytest.raises(DatasetError, match="trajectory 1: source"):
         append_trajectories(path, [make_traj(1), bad])
     assert path.read_bytes() == before
