@@ -1,0 +1,159 @@
+"""Phase retrieval as the measure of the embeddings (eval/encoder_eval.py, `eval-encoders`)."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import librosa
+import numpy as np
+import pytest
+
+from mimictouch_drake.data.dataset import Trajectory, write_dataset
+from mimictouch_drake.eval.encoder_eval import (AUDIO_WINDOW_SAMPLES, FEATURES, MEL_BINS,
+                                                MEL_FMAX, MEL_FMIN, RAW_TACTILE_SIZE,
+                                                EncoderEvalError, evaluate_features,
+                                                knn_predict, labelled_indices, plot_embeddings,
+                                                raw_audio_features, raw_tactile_features,
+                                                split_by_trajectory)
+
+RATE = 44100.0
+
+
+def _trajectory(phases, seed: int, size=(24, 32)) -> Trajectory:
+    """A still trajectory whose touch and sound tell the phase: a bright square whose place
+    depends on the phase, and a tone whose pitch does, both under noise."""
+    rng = np.random.default_rng(seed)
+    phases = np.asarray(phases, np.int8)
+    T = len(phases)
+    h, w = size
+    tactile = rng.integers(0, 40, (T, h, w, 3), dtype=np.uint8)
+    t = np.arange(AUDIO_WINDOW_SAMPLES) / RATE
+    audio = 0.01 * rng.normal(size=(T, AUDIO_WINDOW_SAMPLES))
+    for k, p in enumerate(phases):
+        if p >= 0:
+            tactile[k, 2:10, 2 + 7 * p:9 + 7 * p] = 230
+            audio[k] += 0.2 * np.sin(2 * np.pi * (300.0 * 2 ** p) * t + rng.uniform(0, 6))
+    return Trajectory(time=np.arange(T) / 15.0, X_WE=np.tile(np.eye(4), (T, 1, 1)),
+                      tactile=tactile, audio=audio.astype(np.float32), action=np.zeros((T, 6)),
+                      serial=np.arange(T, dtype=np.int64), phase=phases, source="human",
+                      outcome="success", scenario="Default", seed=seed)
+
+
+def _demo_phases(rng) -> np.ndarray:
+    """A demonstration's phase sequence: no contact, touching, sliding, inserted, each a few
+    samples long, with an unknown sample at the start."""
+    return np.concatenate([[-1]] + [np.full(rng.integers(2, 5), p) for p in range(4)])
+
+
+def test_retrieval_is_perfect_where_the_embedding_identifies_the_phase_and_chance_when_shuffled():
+    rng = np.random.default_rng(0)
+    N = 3000
+    phase = rng.choice(4, N, p=[0.4, 0.1, 0.2, 0.3])
+    trajectory = rng.integers(0, 30, N)
+    identifying = np.eye(4)[phase] + 0.1 * rng.normal(size=(N, 4))
+    ev = evaluate_features({"id": identifying, "noise": rng.normal(size=(N, 8))}, phase,
+                           trajectory, seed=3)
+    assert ev.report["id_accuracy"] == 1.0
+    assert ev.report["details"]["id"]["balanced_accuracy"] == 1.0
+    train, held = ev.held_out == 0, ev.held_out
+    p_train = np.bincount(phase[train], minlength=4) / train.sum()
+    p_held = np.bincount(phase[held], minlength=4) / held.sum()
+    chance = float(p_train @ p_held)  # a random training label matches this often
+    assert abs(ev.report["noise_accuracy"] - chance) < 0.04
+    # The same identifying features, but the labels shuffled: no better than chance either.
+    shuffled = rng.permutation(phase)
+    ev2 = evaluate_features({"id": identifying}, shuffled, trajectory, seed=3, k=5)
+    assert abs(ev2.report["id_accuracy"] - chance) < 0.04
+    # The majority baseline: always answering the training set's most common phase (0).
+    assert ev.report["majority_phase"] == "no contact"
+    assert ev.report["majority_accuracy"] == pytest.approx(np.mean(phase[held] == 0))
+    assert ev.report["held_out_phase_counts"]["sliding"] == int(np.sum(phase[held] == 2))
+    assert sum(ev.report["train_phase_counts"].values()) == ev.report["train_samples"]
+
+
+def test_knn_votes_and_breaks_ties_by_the_nearest():
+    train = np.array([[0.0], [1.0], [1.1], [5.0]])
+    labels = np.array([2, 1, 1, 3])
+    query = np.array([[0.1], [0.9], [4.0]])
+    assert knn_predict(train, labels, query, k=1).tolist() == [2, 1, 3]
+    # k = 3: the two 1s outvote the nearer 2.
+    assert knn_predict(train, labels, query, k=3).tolist() == [1, 1, 1]
+    # k = 2 at 0.1: one 2 (nearest) and one 1 tie; the nearest wins.
+    assert knn_predict(train, labels, query[:1], k=2).tolist() == [2]
+    with pytest.raises(EncoderEvalError, match="k: expected 1 .. 4"):
+        knn_predict(train, labels, query, k=5)
+    with pytest.raises(EncoderEvalError, match=r"\(N, D\)"):
+        knn_predict(train, labels, np.zeros((2, 3)))
+
+
+@pytest.mark.parametrize("share", [0.1, 0.3, 0.5, 0.9])
+def test_split_holds_out_whole_trajectories(share):
+    rng = np.random.default_rng(1)
+    trajectory = rng.integers(0, 12, 500)
+    splits = set()
+    for seed in range(6):
+        train, held = split_by_trajectory(trajectory, held_out_share=share, seed=seed)
+        assert not np.any(train & held) and np.all(train | held)
+        assert not set(trajectory[train]) & set(trajectory[held])
+        assert len(set(trajectory[held])) == int(np.clip(round(share * 12), 1, 11))
+        again = split_by_trajectory(trajectory, held_out_share=share, seed=seed)[1]
+        assert np.array_equal(held, again)
+        splits.add(tuple(sorted(set(trajectory[held]))))
+    assert len(splits) > 1  # the seed chooses the split
+
+
+def test_split_needs_two_trajectories_and_a_share():
+    with pytest.raises(EncoderEvalError, match="at least 2 trajectories"):
+        split_by_trajectory(np.zeros(10, np.int64))
+    with pytest.raises(EncoderEvalError, match="held_out_share"):
+        split_by_trajectory(np.arange(10), held_out_share=1.0)
+
+
+def test_unlabelled_or_wrong_audio_is_refused():
+    rng = np.random.default_rng(2)
+    unknown = [_trajectory(np.full(4, -1), seed) for seed in range(2)]
+    with pytest.raises(EncoderEvalError, match="demos.h5: no labelled samples"):
+        labelled_indices(unknown, "demos.h5")
+    good = _trajectory(_demo_phases(rng), 0)
+    assert labelled_indices([good] + unknown)[0].tolist() == list(range(1, len(good)))
+    short = _trajectory([0, 1], 1)
+    short.audio = short.audio[:, :11025].copy()
+    with pytest.raises(EncoderEvalError, match="trajectory 1: audio: .*22050 samples at 44100 "
+                                               "Hz, got 11025"):
+        labelled_indices([good, short])
+
+
+def test_raw_tactile_features_are_the_downscaled_image():
+    image = np.zeros((240, 320, 3), np.uint8)
+    image[:120] = 255  # top half white
+    x = raw_tactile_features(image[None])
+    w, h = RAW_TACTILE_SIZE
+    assert x.shape == (1, w * h * 3)
+    grid = x.reshape(h, w, 3)
+    assert np.all(grid[: h // 2] == 1.0) and np.all(grid[h // 2:] == 0.0)
+
+
+def test_raw_audio_features_are_a_log_mel_spectrogram_with_the_tone_in_its_band():
+    t = np.arange(AUDIO_WINDOW_SAMPLES) / RATE
+    tones = np.stack([np.sin(2 * np.pi * f * t) for f in (500.0, 3000.0)]).astype(np.float32)
+    x = raw_audio_features(tones)
+    frames = 1 + 8000 // 160  # 0.5 s at 16 kHz, 10 ms hop, centred frames
+    assert x.shape == (2, MEL_BINS * frames)
+    centres = librosa.mel_frequencies(MEL_BINS + 2, fmin=MEL_FMIN, fmax=MEL_FMAX)[1:-1]
+    for f, spectrum in zip((500.0, 3000.0), x.reshape(2, MEL_BINS, frames)):
+        loudest = int(np.argmax(spectrum[:, frames // 2]))
+        assert abs(centres[loudest] - f) < 0.1 * f
+
+
+def test_plot_is_a_png_with_a_panel_per_feature(tmp_path):
+    rng = np.random.default_rng(4)
+    phase = rng.integers(0, 4, 200)
+    ev = evaluate_features({name: rng.normal(size=(200, 5)) + phase[:, None] for name in FEATURES},
+                           phase, rng.integers(0, 5, 200))
+    path = plot_embeddings(ev, tmp_path / "plot.png")
+    image = cv2.imread(str(path))
+    assert image is not None and image.shape[0] > 400 and image.shape[1] > 1000
+    assert not list(tmp_path.glob(".*tmp"))
+    with pytest.raises(EncoderEvalError, match="PNG"):
+        plot_embeddings(ev, tmp_path / "plot.jpg")
