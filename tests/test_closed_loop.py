@@ -1,0 +1,65 @@
+"""The closed loop: the action changes only at the 15 Hz policy steps; IK keeps the joint limits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import EventStatus
+
+from mimictouch_drake.eval.rollouts import RolloutScenario
+from mimictouch_drake.scenario import LoadScenario
+from mimictouch_drake.simulation import InsertionEpisode
+from mimictouch_drake.systems.differential_ik import POSITION_MARGIN
+from mimictouch_drake.systems.open_loop_policy import OpenLoopPolicy
+
+
+def _record(episode: InsertionEpisode):
+    """Runs the episode, recording the controller's action and joint command after every step."""
+    controller = episode.diagram.GetSubsystemByName("controller")
+    station = episode.diagram.GetSubsystemByName("station")
+    times, actions, commands, measured = [], [], [], []
+
+    def monitor(root_context):
+        c = controller.GetMyContextFromRoot(root_context)
+        times.append(root_context.get_time())
+        actions.append(controller.GetOutputPort("action").Eval(c).copy())
+        commands.append(controller.GetOutputPort("panda.position").Eval(c).copy())
+        measured.append(station.GetOutputPort("panda.state_estimated").Eval(
+            station.GetMyContextFromRoot(root_context))[:7].copy())
+        return EventStatus.Succeeded()
+
+    episode.simulator.set_monitor(monitor)
+    episode.run()
+    return np.array(times), np.array(actions), np.array(commands), np.array(measured)
+
+
+def _changes_only_at_policy_steps(times, actions, rate):
+    """Drake applies the discrete updates of time t at the start of the step from t, so a change
+    first seen after a step must come from a step that began at a policy time k / rate."""
+    changed = np.flatnonzero(np.any(np.diff(actions, axis=0) != 0, axis=1))
+    assert len(changed) > 5, "the policy hardly acted: nothing to check"
+    steps = times[changed] * rate
+    np.testing.assert_allclose(steps, np.round(steps), atol=1e-6)
+    return changed
+
+
+def test_ik_keeps_the_joint_limits_when_the_policy_asks_for_more(scenario_file):
+    """An open-loop policy yawing 3 to 4 degrees per step would turn joint 7 past its limit
+    (3.6 rad away) within 70 steps; differential IK stops it at the limit less its margin. Its
+    action changes every step, and the controller's action only at the policy steps."""
+    scenario = RolloutScenario(LoadScenario(filename=scenario_file, scenario_name="Default",
+                                            scenario_text="{controller: {max_actions: 80}}"), 3)
+    actions = np.zeros((80, 6))
+    actions[:, 5] = np.linspace(0.05, 0.07, 80)
+    episode = InsertionEpisode(scenario, policy=OpenLoopPolicy(actions=actions), sensors=False)
+    times, applied, commands, measured = _record(episode)
+    _changes_only_at_policy_steps(times, applied, scenario.controller.policy_rate)
+    plant = episode.diagram.GetSubsystemByName("controller").GetSubsystemByName(
+        "differential_ik").control_plant
+    lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    assert np.all(commands >= lower + POSITION_MARGIN - 1e-9)
+    assert np.all(commands <= upper - POSITION_MARGIN + 1e-9)
+    assert np.all(measured >= lower) and np.all(measured <= upper)
+    # The yaw really drove joint 7 to its (margined) limit: the limit did the stopping.
+    assert max(commands[:, 6].max() - (upper[6] - POSITION_MARGIN),
+               (lower[6] + POSITION_MARGIN) - commands[:, 6].min()) > -1e-3
