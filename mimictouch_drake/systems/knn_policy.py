@@ -1,0 +1,84 @@
+"""KnnPolicy: the offline kNN policy at the policy rate, and MakeKnnPolicy with its encoders."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+
+from mimictouch_drake.actions import ACTION_SIZE
+from mimictouch_drake.learning.knn import DemoLibrary
+
+
+class KnnPolicy(LeafSystem):
+    """Every `1 / rate` seconds, looks the observation (y_T, y_A, X_WE) up in a DemoLibrary and holds
+    the predicted action and the chosen neighbours' serial numbers (nearest first) until the next
+    step, in discrete state. Before the first step the action is zeros and the serials are -1.
+
+    .. pydrake_system::
+
+        name: KnnPolicy
+        input_ports:
+        - y_T
+        - y_A
+        - X_WE
+        output_ports:
+        - action
+        - neighbor_serials
+    """
+
+    def __init__(self, library: DemoLibrary, *, rate: float = 15.0):
+        super().__init__()
+        if not isinstance(library, DemoLibrary):
+            raise ValueError(f"KnnPolicy: expected a DemoLibrary, got {type(library).__name__}")
+        if not rate > 0:
+            raise ValueError(f"KnnPolicy: rate must be > 0 Hz, got {rate}")
+        self._library = library
+        dims = library.dims
+        self._y_T = self.DeclareVectorInputPort("y_T", dims["tactile"])
+        self._y_A = self.DeclareVectorInputPort("y_A", dims["audio"])
+        self._X_WE = self.DeclareAbstractInputPort("X_WE", Value(RigidTransform()))
+        self._action = self.DeclareDiscreteState(ACTION_SIZE)
+        self._serials = self.DeclareDiscreteState(np.full(library.k, -1.0))
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._step)
+        self.DeclareStateOutputPort("action", self._action)
+        self.DeclareStateOutputPort("neighbor_serials", self._serials)
+
+    def _initialize(self, context, state):
+        state.get_mutable_vector(self._action).set_value(np.zeros(ACTION_SIZE))
+        state.get_mutable_vector(self._serials).set_value(np.full(self._library.k, -1.0))
+
+    def _step(self, context, state):
+        action, serials, _ = self._library.query(
+            self._y_T.Eval(context), self._y_A.Eval(context),
+            self._X_WE.Eval(context).GetAsMatrix4())
+        state.get_mutable_vector(self._action).set_value(action)
+        state.get_mutable_vector(self._serials).set_value(serials.astype(float))
+
+
+def MakeKnnPolicy(library: DemoLibrary, encoders, *, rate: float = 15.0) -> Diagram:
+    """The encoders and the KnnPolicy as one Diagram, usable as `MakeController`'s policy.
+
+    Inputs `X_WE`, `tactile.image` (ImageRgb8U), `audio.window` (22,050 samples); outputs `action`
+    and `neighbor_serials`. Raises ValueError naming both identities when the library was built with
+    other encoders."""
+    from mimictouch_drake.systems.audio_encoder import AudioEncoder
+    from mimictouch_drake.systems.tactile_encoder import TactileEncoder
+
+    library.check_encoders(encoders)
+    builder = DiagramBuilder()
+    tactile = builder.AddNamedSystem("tactile_encoder", TactileEncoder(encoders))
+    audio = builder.AddNamedSystem("audio_encoder", AudioEncoder(encoders))
+    knn = builder.AddNamedSystem("knn_policy", KnnPolicy(library, rate=rate))
+    builder.Connect(tactile.GetOutputPort("y_T"), knn.GetInputPort("y_T"))
+    builder.Connect(audio.GetOutputPort("y_A"), knn.GetInputPort("y_A"))
+    builder.ExportInput(knn.GetInputPort("X_WE"), "X_WE")
+    builder.ExportInput(tactile.GetInputPort("tactile.image"), "tactile.image")
+    builder.ExportInput(audio.GetInputPort("audio.window"), "audio.window")
+    builder.ExportOutput(knn.GetOutputPort("action"), "action")
+    builder.ExportOutput(knn.GetOutputPort("neighbor_serials"), "neighbor_serials")
+    diagram = builder.Build()
+    diagram.set_name("knn_policy")
+    return diagram
