@@ -1,0 +1,147 @@
+"""`mimictouch build-library` and `mimictouch offline-eval`: the kNN demonstration library
+(mimictouch_drake/learning/knn.py) and its offline MSE on noisy test sets (eval/offline.py)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+ENCODERS_HELP = ("the encoder checkpoint directory (mimictouch train-encoders), or "
+                 "random-<profile>-<seed> (e.g. random-cpu-0) for randomly initialized encoders, "
+                 "for quick runs")
+
+
+def _numbers(kind, text: str, what: str) -> list:
+    try:
+        values = [kind(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what}: expected comma-separated numbers, got {text!r}")
+    if not values:
+        raise argparse.ArgumentTypeError(f"{what}: expected at least one number, got {text!r}")
+    return values
+
+
+def _k_list(text: str) -> list[int]:
+    return _numbers(int, text, "--k")
+
+
+def _weights(text: str) -> list[float]:
+    values = _numbers(float, text, "--weights")
+    if len(values) != 3:
+        raise argparse.ArgumentTypeError(f"--weights: expected three numbers (tactile, audio, pose), "
+                                         f"got {text!r}")
+    return values
+
+
+def _good(path: str):
+    """(dataset indices, trajectories) of the successful trajectories in the dataset at `path`."""
+    from mimictouch_drake.data.dataset import read_dataset
+
+    trajectories = read_dataset(path, load_raw=False)
+    good = [(i, t) for i, t in enumerate(trajectories) if t.outcome == "success"]
+    if not good:
+        raise ValueError(f"{path}: none of its {len(trajectories)} trajectories has outcome "
+                         "'success'")
+    return [i for i, _ in good], [t for _, t in good], len(trajectories)
+
+
+def _encoders(spec: str):
+    from mimictouch_drake.eval.rollouts import LoadEncoders
+
+    return LoadEncoders(spec)
+
+
+def _build_library(args) -> int:
+    from mimictouch_drake.learning.knn import DemoLibrary
+
+    ids, trajectories, total = _good(args.dataset)
+    encoders = _encoders(args.encoders)
+    library = DemoLibrary.build(trajectories, encoders, k=args.k, weights=args.weights,
+                                trajectory_ids=ids, progress=True, search=args.search)
+    library.save(args.out)
+    report = {"keys": len(library), "trajectories": library.num_trajectories, "k": library.k,
+              "validation_mse": {str(k): v for k, v in library.validation_mse.items()},
+              "weights": library.weights.tolist(), "encoders": library.encoders_identity,
+              "dims": library.dims, "out": str(args.out)}
+    mse = ", ".join(f"k={k}: {v:.3f}" for k, v in library.validation_mse.items())
+    print(f"library of {report['keys']} keys from {report['trajectories']} successful trajectories "
+          f"(of {total}) in {args.dataset}; k = {library.k}"
+          + (f" by leave-one-trajectory-out MSE ({mse})" if mse else "")
+          + f"; written to {args.out}")
+    if args.json:
+        print(json.dumps(report))
+    return 0
+
+
+def _offline_eval(args) -> int:
+    from mimictouch_drake.eval.offline import ABLATION_WEIGHTS, OfflineNoise, offline_mse
+    from mimictouch_drake.learning.knn import DemoLibrary
+
+    library = DemoLibrary.load(args.library)
+    spec = args.encoders
+    if spec is None:
+        if not library.encoders_identity.startswith("random-"):
+            raise ValueError(f"{args.library} was built with the encoders {library.encoders_identity!r}; "
+                             "give their checkpoint directory with --encoders")
+        spec = library.encoders_identity
+    encoders = _encoders(spec)
+    _, trajectories, total = _good(args.test)
+    weights = {"library": library.weights}
+    if args.ablation:
+        weights.update(ABLATION_WEIGHTS)
+    noise = OfflineNoise(position=args.position_noise, tactile_sigma=args.tactile_sigma,
+                         audio_sigma=args.audio_sigma)
+    mse = offline_mse(library, trajectories, encoders, weights=weights, seed=args.seed, noise=noise,
+                      progress=True)
+    report = {"mse": mse["library"], "test_trajectories": len(trajectories),
+              "actions": sum(len(t) - 1 for t in trajectories), "k": library.k, "seed": args.seed}
+    print(f"offline MSE {report['mse']:.3f} over {report['actions']} actions of "
+          f"{len(trajectories)} successful test trajectories (of {total}) with the paper's noise, "
+          f"seed {args.seed}")
+    if args.ablation:
+        report["ablation"] = {name: mse[name] for name in ABLATION_WEIGHTS}
+        print("ablation: " + ", ".join(f"{name} {v:.3f}" for name, v in report["ablation"].items()))
+    if args.json:
+        print(json.dumps(report))
+    return 0
+
+
+def add_commands(commands, add_scenario_arguments, load_scenario) -> None:
+    from mimictouch_drake.learning.knn import DEFAULT_K_CHOICES, SEARCH_METHODS
+
+    lib = commands.add_parser(
+        "build-library", help="the kNN demonstration library from a dataset's successful "
+                              "trajectories and the encoders")
+    lib.add_argument("--dataset", required=True, help="dataset file (.h5)")
+    lib.add_argument("--encoders", required=True, help=ENCODERS_HELP)
+    lib.add_argument("--out", required=True, help="library file to write (.npz)")
+    lib.add_argument("--k", type=_k_list, default=list(DEFAULT_K_CHOICES),
+                     help="k, or comma-separated choices picked by leave-one-trajectory-out MSE "
+                          f"(default {','.join(map(str, DEFAULT_K_CHOICES))})")
+    lib.add_argument("--weights", type=_weights, default=[1.0, 1.0, 1.0],
+                     help="weights of the tactile, audio and pose distances (default 1,1,1; "
+                          "0 removes an input)")
+    lib.add_argument("--search", choices=SEARCH_METHODS, default="auto",
+                     help="nearest-neighbour search (both exact; default auto: numpy up to 256 "
+                          "keys, faiss above)")
+    lib.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    lib.set_defaults(run=_build_library)
+
+    off = commands.add_parser(
+        "offline-eval", help="the paper's MSE of the kNN policy on a noisy test set")
+    off.add_argument("--library", required=True, help="library file (mimictouch build-library)")
+    off.add_argument("--test", required=True, help="test dataset (.h5); its successful "
+                                                   "trajectories are scored")
+    off.add_argument("--encoders", help=ENCODERS_HELP + "; default: the library's own when they "
+                                        "were random")
+    off.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
+    off.add_argument("--position_noise", type=float, default=0.03,
+                     help="half-width (m) of the uniform noise per translation axis (default 0.03)")
+    off.add_argument("--tactile_sigma", type=float, default=100.0,
+                     help="Gaussian sigma on pixel values 0-255 (default 100)")
+    off.add_argument("--audio_sigma", type=float, default=0.4,
+                     help="Gaussian sigma on audio scaled to [0, 1] (default 0.4)")
+    off.add_argument("--ablation", action="store_true",
+                     help="also score the modality ablation: pose only (none), T, A, T+A")
+    off.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    off.set_defaults(run=_offline_eval)
