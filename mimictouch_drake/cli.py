@@ -15,6 +15,7 @@ DEFAULT_SCENARIO_FILE = DIAGRAMS_DIR / "insertion.yaml"
 # Commands of the learning and evaluation stages live in their own modules, each with
 # `add_commands(commands, add_scenario_arguments, load_scenario)` adding its subparsers.
 _COMMAND_MODULES: tuple[str, ...] = ("mimictouch_drake.cli_rollouts",
+                                     "mimictouch_drake.cli_eval_encoders",
                                      "mimictouch_drake.cli_policy")
 
 
