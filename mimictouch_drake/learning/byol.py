@@ -238,22 +238,23 @@ def byol_regression_loss(prediction: torch.Tensor, target: torch.Tensor) -> torc
     return 2.0 - 2.0 * (p * z).sum(dim=-1)
 
 
-class BYOL(nn.Module):
-    """Online encoder + projector + predictor, and an EMA target encoder + projector."""
+class BootstrapNetworks(nn.Module):
+    """BYOL's learner around any encoder: online encoder + projector + predictor, EMA target encoder +
+    projector, the symmetric loss and the EMA update. `BYOL` (images) and `byol_a.BYOLA` (audio) are
+    this with their own encoder and input preparation (`_prepare`)."""
 
-    def __init__(self, config: Optional[BYOLConfig] = None) -> None:
+    def __init__(self, encoder: nn.Module, *, feature_dim: int, projector_hidden_dim: int,
+                 projector_output_dim: int, predictor_hidden_dim: int, tau: float, lr: float,
+                 weight_decay: float) -> None:
         super().__init__()
-        self.config = config if config is not None else BYOLConfig()
-        cfg = self.config
-        torch.manual_seed(cfg.seed)  # explicit: weight init depends on cfg.seed only
-        self.online_encoder = build_backbone(cfg)
-        self.online_projector = _mlp(cfg.feature_dim, cfg.projector_hidden_dim, cfg.projector_output_dim)
-        self.predictor = _mlp(cfg.projector_output_dim, cfg.predictor_hidden_dim, cfg.projector_output_dim)
+        self.tau, self.lr, self.weight_decay = tau, lr, weight_decay
+        self.online_encoder = encoder
+        self.online_projector = _mlp(feature_dim, projector_hidden_dim, projector_output_dim)
+        self.predictor = _mlp(projector_output_dim, predictor_hidden_dim, projector_output_dim)
         self.target_encoder = copy.deepcopy(self.online_encoder)
         self.target_projector = copy.deepcopy(self.online_projector)
         for p in self.target_parameters():
             p.requires_grad_(False)
-        self.to(resolve_device(cfg.device))
 
     @property
     def device(self) -> torch.device:
@@ -269,13 +270,12 @@ class BYOL(nn.Module):
             yield from module.parameters()
 
     def make_optimizer(self) -> torch.optim.Optimizer:
-        return torch.optim.Adam(self.online_parameters(), lr=self.config.lr,
-                                weight_decay=self.config.weight_decay)
+        return torch.optim.Adam(self.online_parameters(), lr=self.lr, weight_decay=self.weight_decay)
 
     @torch.no_grad()
     def update_target(self) -> None:
         """target = tau * target + (1 - tau) * online for parameters; buffers copied from online."""
-        tau = self.config.tau
+        tau = self.tau
         pairs = ((self.online_encoder, self.target_encoder), (self.online_projector, self.target_projector))
         for online, target in pairs:
             for p_o, p_t in zip(online.parameters(), target.parameters()):
@@ -283,18 +283,18 @@ class BYOL(nn.Module):
             for b_o, b_t in zip(online.buffers(), target.buffers()):
                 b_t.copy_(b_o)
 
-    def _prepare(self, images: ImageInput) -> torch.Tensor:
-        x = to_float_images(images).to(self.device)
-        return resize_square(x, self.config.image_size)
+    def _prepare(self, x) -> torch.Tensor:
+        """Raw input -> encoder input tensor on this module's device (subclasses define it)."""
+        raise NotImplementedError
 
-    def loss(self, view1: torch.Tensor, view2: torch.Tensor) -> torch.Tensor:
+    def loss(self, view1, view2) -> torch.Tensor:
         """Symmetric BYOL loss: mean over the batch of (2 - 2 cos) for v1->v2 plus v2->v1.
 
         The target runs under ``torch.no_grad`` in the module's mode (batch statistics while training).
         """
         v1, v2 = self._prepare(view1), self._prepare(view2)
         if v1.shape[0] < 2 and self.training:
-            raise ValueError("loss: BatchNorm in training mode needs a batch of at least 2 images")
+            raise ValueError("loss: BatchNorm in training mode needs a batch of at least 2 samples")
         n = v1.shape[0]
         # Each view is normalised with its own batch statistics (as two separate BYOL forward passes).
         pred = torch.cat([self.predictor(self.online_projector(self.online_encoder(v))) for v in (v1, v2)])
@@ -304,11 +304,9 @@ class BYOL(nn.Module):
         loss_21 = byol_regression_loss(pred[n:], target[:n])
         return (loss_12 + loss_21).mean()
 
-    def training_step(self, images: ImageInput, augment: TactileAugment,
-                      optimizer: torch.optim.Optimizer) -> float:
-        """One BYOL step on a batch of raw images: two views, loss, Adam step, EMA update."""
+    def step(self, view1, view2, optimizer: torch.optim.Optimizer) -> float:
+        """One BYOL step on two views: loss, optimizer step, EMA update; returns the loss."""
         self.train()
-        view1, view2 = augment.two_views(images)
         loss = self.loss(view1, view2)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -317,11 +315,36 @@ class BYOL(nn.Module):
         return float(loss.detach())
 
     @torch.no_grad()
-    def embed(self, images: ImageInput) -> torch.Tensor:
+    def embed(self, x) -> torch.Tensor:
         """Online encoder features (N x feature_dim), eval mode, no grad; the previous mode is restored."""
         was_training = self.online_encoder.training
         self.online_encoder.eval()
         try:
-            return self.online_encoder(self._prepare(images))
+            return self.online_encoder(self._prepare(x))
         finally:
             self.online_encoder.train(was_training)
+
+
+class BYOL(BootstrapNetworks):
+    """BYOL on tactile images: a torchvision ResNet encoder (see `BootstrapNetworks`)."""
+
+    def __init__(self, config: Optional[BYOLConfig] = None) -> None:
+        cfg = config if config is not None else BYOLConfig()
+        torch.manual_seed(cfg.seed)  # explicit: weight init depends on cfg.seed only
+        super().__init__(build_backbone(cfg), feature_dim=cfg.feature_dim,
+                         projector_hidden_dim=cfg.projector_hidden_dim,
+                         projector_output_dim=cfg.projector_output_dim,
+                         predictor_hidden_dim=cfg.predictor_hidden_dim, tau=cfg.tau, lr=cfg.lr,
+                         weight_decay=cfg.weight_decay)
+        self.config = cfg
+        self.to(resolve_device(cfg.device))
+
+    def _prepare(self, images: ImageInput) -> torch.Tensor:
+        x = to_float_images(images).to(self.device)
+        return resize_square(x, self.config.image_size)
+
+    def training_step(self, images: ImageInput, augment: TactileAugment,
+                      optimizer: torch.optim.Optimizer) -> float:
+        """One BYOL step on a batch of raw images: two augmented views, then `step`."""
+        view1, view2 = augment.two_views(images)
+        return self.step(view1, view2, optimizer)
