@@ -1,9 +1,12 @@
-"""`mimictouch evaluate`: closed-loop rollouts of a policy (see mimictouch_drake/eval/rollouts.py)."""
+"""`mimictouch evaluate` (closed-loop rollouts of a policy, mimictouch_drake/eval/rollouts.py) and
+`mimictouch ablation` (none / T / A / T+A, mimictouch_drake/eval/ablation.py)."""
 
 from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import asdict
+from pathlib import Path
 
 
 def _add_policy_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,18 +41,24 @@ def DescribeEvaluation(label: str, summary: dict) -> str:
             f"{summary['wall_time_s']:.0f} s")
 
 
+def WriteRolloutDiagram(scenario, spec, seed: int, path) -> None:
+    """The Graphviz picture of the diagram of rollout `seed` (station + controller + policy)."""
+    from mimictouch_drake.eval.rollouts import MakePolicy, RolloutScenario
+    from mimictouch_drake.graphviz import WriteDiagramPicture
+    from mimictouch_drake.simulation import MakeInsertionDiagram
+
+    s = RolloutScenario(scenario, seed)
+    WriteDiagramPicture(MakeInsertionDiagram(s, policy=MakePolicy(spec, s)), path)
+
+
 def _evaluate(args, load_scenario) -> int:
-    from mimictouch_drake.eval.rollouts import Evaluate, MakePolicy, RolloutScenario
+    from mimictouch_drake.eval.rollouts import Evaluate
 
     scenario = load_scenario(args)
     spec = _spec(args)
     spec.validate()
     if args.graphviz:
-        from mimictouch_drake.graphviz import WriteDiagramPicture
-        from mimictouch_drake.simulation import MakeInsertionDiagram
-
-        s = RolloutScenario(scenario, args.seed)
-        WriteDiagramPicture(MakeInsertionDiagram(s, policy=MakePolicy(spec, s)), args.graphviz)
+        WriteRolloutDiagram(scenario, spec, args.seed, args.graphviz)
     evaluation = Evaluate(scenario, spec, n=args.n, seed=args.seed, processes=args.processes,
                           csv_path=args.csv, replays_dir=args.replays)
     summary = evaluation.summary()
@@ -59,6 +68,31 @@ def _evaluate(args, load_scenario) -> int:
         print(f"replay of a {label}: {path}")
     if args.json:
         print(json.dumps(summary))
+    return 0
+
+
+def _ablation(args, load_scenario) -> int:
+    import time
+
+    from mimictouch_drake.eval.ablation import RunAblation
+    from mimictouch_drake.eval.rollouts import PolicySpec
+
+    start = time.perf_counter()
+    scenario = load_scenario(args)
+    if args.graphviz:
+        spec = PolicySpec("knn", library=args.library, encoders=args.encoders)
+        spec.validate()
+        WriteRolloutDiagram(scenario, spec, args.seed, args.graphviz)
+    rows = RunAblation(scenario, scenario_name=args.scenario_name,
+                       library=args.library, encoders=args.encoders, test=args.test, n=args.n,
+                       seed=args.seed, out_dir=args.out, processes=args.processes)
+    print((Path(args.out) / "ablation.md").read_text())
+    print(f"written to {args.out}/ablation.md and ablation.csv (rollouts_<setting>.csv: every "
+          "rollout)")
+    if args.json:
+        settings = {r.modality: {k: v for k, v in asdict(r).items() if k != "modality"}
+                    for r in rows}
+        print(json.dumps({"settings": settings, "wall_time_s": time.perf_counter() - start}))
     return 0
 
 
@@ -75,3 +109,21 @@ def add_commands(commands, add_scenario_arguments, load_scenario) -> None:
                     help="write Meshcat replays of one success and one failure into DIR")
     ev.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     ev.set_defaults(run=lambda args: _evaluate(args, load_scenario))
+
+    ab = commands.add_parser(
+        "ablation", help="the modality ablation: none (pose only) / T / A / T+A, offline MSE on "
+                         "the noisy test set and closed-loop success rates")
+    add_scenario_arguments(ab)
+    ab.add_argument("--library", required=True, help="the demonstration library file")
+    ab.add_argument("--encoders", required=True, help="the encoder checkpoint directory the "
+                    "library was built with (or random-<profile>-<seed>)")
+    ab.add_argument("--test", required=True, help="held-out demonstrations (.h5) for the MSE")
+    ab.add_argument("--n", type=int, default=25, help="rollouts per setting (default 25)")
+    ab.add_argument("--seed", type=int, default=0, help="seed of the first rollout (and of the "
+                    "test-set noise)")
+    ab.add_argument("--processes", type=int,
+                    help="worker processes (default: one per core, at most --n)")
+    ab.add_argument("--out", required=True, help="folder for ablation.md, ablation.csv and the "
+                    "rollout outcomes")
+    ab.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    ab.set_defaults(run=lambda args: _ablation(args, load_scenario))

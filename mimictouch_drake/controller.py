@@ -4,16 +4,19 @@ The controller is the same for the simulated and the hardware station. Its ports
   inputs:  ee.X_WE (measured end-effector pose), panda.state_estimated (7 q + 7 v)
   outputs: panda.position (7 joint position commands), action (the policy's 6D delta pose),
            action_count (actions applied so far)
-The policy is any LeafSystem with an `X_WE` input and an `action` output (6D delta pose); so is
-the optional residual policy, whose action is clipped to the paper's limits and added
+The policy is any system with an `X_WE` input and an `action` output (6D delta pose): a LeafSystem
+(the scripted insertion, the open-loop replay) or a Diagram, such as `MakeKnnPolicy`'s (the tactile
+and audio encoders feeding the kNN policy), which makes this the whole controller of DESIGN.md;
+so is the optional residual policy, whose action is clipped to the paper's limits and added
 (ActionComposer). Their other inputs are exported under their own names (e.g. `tactile.image`,
-`audio.window`), for the diagram around the controller to connect.
+`audio.window`), for the diagram around the controller to connect
+(`simulation.MakeInsertionDiagram` connects them to the station's outputs of the same names).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import ConstantVectorSource
 
 from mimictouch_drake.actions import ACTION_SIZE
@@ -34,7 +37,7 @@ def MakeScriptedInsertion(scenario: Scenario) -> ScriptedInsertion:
         rotation_step=np.radians(s.rotation_step_deg), insert_depth=s.insert_depth)
 
 
-def _WireInputs(builder: DiagramBuilder, system: LeafSystem, exported: set) -> None:
+def _WireInputs(builder: DiagramBuilder, system: System, exported: set) -> None:
     """Each input of `system` from the controller input of the same name (X_WE: ee.X_WE),
     exporting the name the first time it is needed."""
     for i in range(system.num_input_ports()):
@@ -47,8 +50,8 @@ def _WireInputs(builder: DiagramBuilder, system: LeafSystem, exported: set) -> N
             exported.add(name)
 
 
-def MakeController(scenario: Scenario, *, policy: LeafSystem | None = None,
-                   residual: LeafSystem | None = None) -> Diagram:
+def MakeController(scenario: Scenario, *, policy: System | None = None,
+                   residual: System | None = None) -> Diagram:
     """Builds the controller around `policy` (the scripted insertion when None) and a
     `residual` policy (none: a zero residual), composed by the ActionComposer, whose limits
     the residual can never exceed."""

@@ -6,7 +6,7 @@ import time
 from dataclasses import dataclass
 
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import ConstantVectorSource
 
 from mimictouch_drake.controller import MakeController
@@ -58,7 +58,7 @@ def _ConnectPolicyInputs(builder: DiagramBuilder, station: Diagram, controller: 
                              "contact_force")
 
 
-def MakeInsertionDiagram(scenario: Scenario, *, policy: LeafSystem | None = None,
+def MakeInsertionDiagram(scenario: Scenario, *, policy: System | None = None,
                          meshcat=None, log_sensors: bool = False, sensors: bool = True) -> Diagram:
     """The station wired to the controller (the scripted insertion unless `policy` is given),
     with a SensorLogger named "sensor_logger" recording pose, touch and sound if `log_sensors`."""
@@ -102,7 +102,7 @@ class EpisodeResult:
 class InsertionEpisode:
     """One episode: builds the diagram and a simulator, steps at the policy rate, judges success."""
 
-    def __init__(self, scenario: Scenario, *, policy: LeafSystem | None = None, meshcat=None,
+    def __init__(self, scenario: Scenario, *, policy: System | None = None, meshcat=None,
                  log_sensors: bool = False, sensors: bool = True):
         self.scenario = scenario
         self.diagram = MakeInsertionDiagram(scenario, policy=policy, meshcat=meshcat,

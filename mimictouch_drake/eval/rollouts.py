@@ -48,7 +48,8 @@ class PolicySpec:
     """What a worker needs to build one rollout's policy; plain strings, so it pickles.
 
     kind "knn": `library` (a DemoLibrary file) and `encoders` (a checkpoint directory, or
-    "random-<profile>-<seed>" for randomly initialized encoders); "openloop": `demo` (a dataset
+    "random-<profile>-<seed>" for randomly initialized encoders) and optionally `weights`
+    ((w_T, w_A, w_pose), replacing the library's own: the modality ablation); "openloop": `demo` (a dataset
     file) and `demo_index` (which trajectory's actions to replay); "scripted": the scripted
     insertion, which believes the hole is where the scenario's script says.
     """
@@ -58,6 +59,7 @@ class PolicySpec:
     encoders: str | None = None
     demo: str | None = None
     demo_index: int = 0
+    weights: tuple[float, float, float] | None = None
 
     def validate(self) -> None:
         if self.kind not in POLICIES:
@@ -107,7 +109,8 @@ def FailureReason(outcome, *, hole_radius: float, success_depth: float, max_acti
 _loaded: dict = {}
 
 
-def _load_encoders(encoders: str):
+def LoadEncoders(encoders: str):
+    """Encoders from a checkpoint directory, or random ones for "random-<profile>-<seed>"."""
     from mimictouch_drake.learning.encoders import Encoders
 
     if encoders.startswith("random-") and not Path(encoders).exists():
@@ -141,9 +144,11 @@ def MakePolicy(spec: PolicySpec, scenario: Scenario):
 
     key = ("knn", spec.library, spec.encoders)
     if key not in _loaded:
-        encoders = _load_encoders(spec.encoders)
+        encoders = LoadEncoders(spec.encoders)
         _loaded[key] = (DemoLibrary.load(spec.library, encoders=encoders), encoders)
     library, encoders = _loaded[key]
+    if spec.weights is not None:
+        library = library.with_weights(spec.weights)
     return MakeKnnPolicy(library, encoders)
 
 
