@@ -15,7 +15,8 @@ def _eval_encoders(args) -> int:
 
     trajectories = read_dataset(args.dataset, load_raw=False)
     encoders = Encoders.load(args.encoders, device=args.device)
-    random_encoders = Encoders.random(profile=encoders.profile, seed=args.random_seed)
+    random_encoders = Encoders.random(profile=encoders.profile, seed=args.random_seed,
+                                      device=args.device)
     n = sum(len(k) for k in labelled_indices(trajectories, args.dataset))
     with tqdm(total=4 * n, desc="embed", unit="sample") as bar:
         evaluation = evaluate_encoders(trajectories, encoders, random_encoders, k=args.k,

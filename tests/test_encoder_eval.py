@@ -10,14 +10,15 @@ import numpy as np
 import pytest
 
 from mimictouch_drake.data.dataset import Trajectory, write_dataset
-from mimictouch_drake.eval.encoder_eval import (AUDIO_WINDOW_SAMPLES, FEATURES, MEL_BINS,
-                                                MEL_FMAX, MEL_FMIN, RAW_TACTILE_SIZE,
-                                                EncoderEvalError, evaluate_features,
-                                                knn_predict, labelled_indices, plot_embeddings,
+from mimictouch_drake.eval.encoder_eval import (FEATURES, RAW_TACTILE_SIZE, EncoderEvalError,
+                                                evaluate_features, knn_predict,
+                                                labelled_indices, plot_embeddings,
                                                 raw_audio_features, raw_tactile_features,
                                                 split_by_trajectory)
+from mimictouch_drake.learning.byol_a import BYOLAConfig
 
-RATE = 44100.0
+AUDIO = BYOLAConfig()  # what the audio encoder takes: 0.5 s windows at 44.1 kHz
+RATE, AUDIO_WINDOW_SAMPLES = AUDIO.input_rate, AUDIO.window_samples
 
 
 def _trajectory(phases, seed: int, size=(24, 32)) -> Trajectory:
@@ -41,9 +42,9 @@ def _trajectory(phases, seed: int, size=(24, 32)) -> Trajectory:
 
 
 def _demo_phases(rng) -> np.ndarray:
-    """A demonstration's phase sequence: no contact, touching, sliding, inserted, each a few
-    samples long, with an unknown sample at the start."""
-    return np.concatenate([[-1]] + [np.full(rng.integers(2, 5), p) for p in range(4)])
+    """A demonstration's phase sequence: no contact, touching, sliding, inserted, one or two
+    samples each, after an unknown sample."""
+    return np.concatenate([[-1]] + [np.full(rng.integers(1, 3), p) for p in range(4)])
 
 
 def test_retrieval_is_perfect_where_the_embedding_identifies_the_phase_and_chance_when_shuffled():
@@ -139,9 +140,9 @@ def test_raw_audio_features_are_a_log_mel_spectrogram_with_the_tone_in_its_band(
     tones = np.stack([np.sin(2 * np.pi * f * t) for f in (500.0, 3000.0)]).astype(np.float32)
     x = raw_audio_features(tones)
     frames = 1 + 8000 // 160  # 0.5 s at 16 kHz, 10 ms hop, centred frames
-    assert x.shape == (2, MEL_BINS * frames)
-    centres = librosa.mel_frequencies(MEL_BINS + 2, fmin=MEL_FMIN, fmax=MEL_FMAX)[1:-1]
-    for f, spectrum in zip((500.0, 3000.0), x.reshape(2, MEL_BINS, frames)):
+    assert x.shape == (2, 64 * frames)
+    centres = librosa.mel_frequencies(64 + 2, fmin=60.0, fmax=7800.0)[1:-1]
+    for f, spectrum in zip((500.0, 3000.0), x.reshape(2, 64, frames)):
         loudest = int(np.argmax(spectrum[:, frames // 2]))
         assert abs(centres[loudest] - f) < 0.1 * f
 
@@ -157,3 +158,95 @@ def test_plot_is_a_png_with_a_panel_per_feature(tmp_path):
     assert not list(tmp_path.glob(".*tmp"))
     with pytest.raises(EncoderEvalError, match="PNG"):
         plot_embeddings(ev, tmp_path / "plot.jpg")
+
+
+@pytest.fixture(scope="module")
+def encoders():
+    """Two cpu-profile encoders of different random weights: one as "trained", one as baseline."""
+    from mimictouch_drake.learning.encoders import Encoders
+
+    return Encoders.random(profile="cpu", seed=1), Encoders.random(profile="cpu", seed=0)
+
+
+@pytest.fixture(scope="module")
+def demos():
+    rng = np.random.default_rng(5)
+    return [_trajectory(_demo_phases(rng), seed) for seed in range(4)]
+
+
+@pytest.mark.slow
+def test_evaluate_encoders_compares_trained_random_and_raw_features(encoders, demos):
+    from mimictouch_drake.eval.encoder_eval import evaluate_encoders
+
+    trained, random = encoders
+    ev = evaluate_encoders(demos, trained, random, held_out_share=0.5, seed=2)
+    r = ev.report
+    labelled = sum(int(np.sum(t.phase >= 0)) for t in demos)
+    assert r["labelled_samples"] == labelled == len(ev.phase)
+    assert r["encoders"] == "random-cpu-1" and r["random_encoders"] == "random-cpu-0"
+    assert len(r["held_out_trajectories"]) == 2
+    for name in FEATURES:
+        assert 0.0 <= r[f"{name}_accuracy"] <= 1.0
+    # The synthetic touch and sound tell the phase: the raw baselines retrieve it exactly, which
+    # also shows that every feature row stays with its own sample's label.
+    assert r["raw_tactile_accuracy"] == 1.0 and r["raw_audio_accuracy"] == 1.0
+    assert r["details"]["tactile"]["dim"] == trained.tactile_dim
+    assert r["details"]["raw_audio"]["dim"] == 64 * 51
+    first = np.flatnonzero(demos[0].phase >= 0)
+    n = len(first)
+    np.testing.assert_allclose(ev.features["tactile"][:n], trained.embed_tactile(demos[0].tactile[first]),
+                               rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(ev.features["random_audio"][:n], random.embed_audio(demos[0].audio[first]),
+                               rtol=1e-5, atol=1e-6)
+    assert np.array_equal(ev.phase[:n], demos[0].phase[first])
+
+
+def test_encoders_of_the_wrong_dims_are_refused(encoders, demos, monkeypatch):
+    from mimictouch_drake.eval.encoder_eval import evaluate_encoders
+    from mimictouch_drake.learning.encoders import Encoders
+
+    trained, random = encoders
+    paper = Encoders.random(profile="paper", seed=0)
+    with pytest.raises(EncoderEvalError, match="random-paper-0.*tactile 2048.*same profile"):
+        evaluate_encoders(demos, trained, paper)
+    real = trained.embed_audio
+    monkeypatch.setattr(trained, "embed_audio", lambda windows: real(windows)[:, :100])
+    with pytest.raises(EncoderEvalError, match=r"random-cpu-1\): audio: expected embeddings of "
+                                               r"shape \(\d+, 512\).*got \(\d+, 100\)"):
+        evaluate_encoders(demos, trained, random)
+
+
+@pytest.mark.slow
+def test_eval_encoders_command_prints_the_json_keys_and_writes_the_plot(encoders, demos, tmp_path,
+                                                                         capsys):
+    import hashlib
+
+    from mimictouch_drake.cli import main
+
+    dataset = write_dataset(tmp_path / "demos.h5", demos[:2])
+    encoders_file = encoders[0].save(tmp_path / "encoders")
+    plot = tmp_path / "embeddings.png"
+    rc = main(["eval-encoders", "--dataset", str(dataset), "--encoders", str(tmp_path / "encoders"),
+               "--held_out", "0.5", "--plot", str(plot), "--json"])
+    assert rc == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    report = json.loads(out[-1])
+    for key in ("tactile_accuracy", "audio_accuracy", "raw_tactile_accuracy", "raw_audio_accuracy",
+                "random_tactile_accuracy", "random_audio_accuracy", "majority_accuracy",
+                "train_phase_counts", "held_out_phase_counts"):
+        assert key in report
+    assert report["encoders"] == hashlib.sha256(encoders_file.read_bytes()).hexdigest()
+    assert report["random_encoders"] == "random-cpu-0"  # the loaded profile, the default seed
+    assert report["raw_tactile_accuracy"] == 1.0
+    assert cv2.imread(str(plot)) is not None
+
+
+def test_eval_encoders_command_names_a_missing_dataset_or_encoders(demos, tmp_path, capsys):
+    from mimictouch_drake.cli import main
+
+    missing = tmp_path / "nothing.h5"
+    assert main(["eval-encoders", "--dataset", str(missing), "--encoders", str(tmp_path)]) == 1
+    assert f"{missing}: no such dataset file" in capsys.readouterr().err
+    dataset = write_dataset(tmp_path / "demos.h5", demos[:2])
+    assert main(["eval-encoders", "--dataset", str(dataset), "--encoders", str(tmp_path)]) == 1
+    assert "no encoders file" in capsys.readouterr().err

@@ -13,8 +13,9 @@ Features compared, for touch and for sound separately:
 * the embeddings of randomly initialized encoders of the same profile (`Encoders.random`): what
   the architecture gives before any learning;
 * raw inputs: the tactile image downscaled (area averaging) to 32 x 24 pixels, and the window's
-  log-mel spectrogram (resampled to 16 kHz, 64 ms window, 10 ms hop, 64 mel bins, 60-7,800 Hz,
-  BYOL-A's front end), both flattened.
+  log-mel spectrogram as the audio encoder's front end computes it (`byol_a.log_mel_spectrogram`
+  with the encoders' config: 16 kHz, 64 ms window, 10 ms hop, 64 mel bins, 60-7,800 Hz), both
+  flattened.
 
 The accuracy of always answering the training set's most common phase (`majority_accuracy`) and
 the per-phase counts of both parts are reported beside them, with each feature's per-phase
@@ -30,21 +31,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
-import librosa
 import numpy as np
 
 from mimictouch_drake.data.dataset import PHASES, Trajectory
 from mimictouch_drake.files import WriteAtomically
+from mimictouch_drake.learning.byol_a import BYOLAConfig, log_mel_spectrogram
 
 # The labelled phases (the dataset's PHASES without -1, unknown).
 PHASE_LABELS = tuple(p for p in sorted(PHASES) if p >= 0)
-# What the encoders take: 0.5 s windows at 44.1 kHz (the paper's alignment).
-AUDIO_RATE_HZ = 44100.0
-AUDIO_WINDOW_SAMPLES = 22050
 # Raw tactile baseline: the image downscaled to this (width, height), 4:3 as the sensor's.
 RAW_TACTILE_SIZE = (32, 24)
-# Raw audio baseline: BYOL-A's log-mel front end.
-MEL_RATE_HZ, MEL_N_FFT, MEL_HOP, MEL_BINS, MEL_FMIN, MEL_FMAX = 16000, 1024, 160, 64, 60.0, 7800.0
 
 # The compared features, in the order the plot draws them (touch on one row, sound on the next).
 FEATURES = ("tactile", "random_tactile", "raw_tactile", "audio", "random_audio", "raw_audio")
@@ -54,20 +50,19 @@ class EncoderEvalError(ValueError):
     """The data or encoders cannot be evaluated; the message says which and why."""
 
 
-def labelled_indices(trajectories: list[Trajectory], where: str = "dataset") -> list[np.ndarray]:
+def labelled_indices(trajectories: list[Trajectory], where: str = "dataset", *,
+                     audio: BYOLAConfig | None = None) -> list[np.ndarray]:
     """Per trajectory, the indices of its samples with a known phase (phase >= 0). The audio
-    windows must be 0.5 s at 44.1 kHz and the images of one size, as the encoders take them;
-    anything else, or no labelled sample at all, raises EncoderEvalError naming `where`."""
-    shapes = set()
+    windows must be what the audio encoder takes (`audio.window_samples` at `audio.input_rate`:
+    0.5 s at 44.1 kHz); other windows, or no labelled sample at all, raise EncoderEvalError
+    naming `where`."""
+    audio = audio or BYOLAConfig()
     for i, traj in enumerate(trajectories):
-        if traj.audio_rate_hz != AUDIO_RATE_HZ or traj.audio.shape[1] != AUDIO_WINDOW_SAMPLES:
+        if traj.audio_rate_hz != audio.input_rate or traj.audio.shape[1] != audio.window_samples:
             raise EncoderEvalError(
                 f"{where}: trajectory {i}: audio: the encoders take windows of "
-                f"{AUDIO_WINDOW_SAMPLES} samples at {AUDIO_RATE_HZ:.0f} Hz, got "
+                f"{audio.window_samples} samples at {audio.input_rate:g} Hz, got "
                 f"{traj.audio.shape[1]} samples at {traj.audio_rate_hz:g} Hz")
-        shapes.add(traj.tactile.shape[1:])
-    if len(shapes) > 1:
-        raise EncoderEvalError(f"{where}: tactile: images of different sizes {sorted(shapes)}")
     indices = [np.flatnonzero(traj.phase >= 0) for traj in trajectories]
     if not any(len(k) for k in indices):
         raise EncoderEvalError(
@@ -144,14 +139,10 @@ def raw_tactile_features(images: np.ndarray) -> np.ndarray:
                      for im in images]).astype(np.float32) / 255.0
 
 
-def raw_audio_features(windows: np.ndarray) -> np.ndarray:
-    """Each window's log-mel spectrogram (BYOL-A's front end, see the module docstring), flattened."""
-    resampled = librosa.resample(np.asarray(windows, np.float32), orig_sr=AUDIO_RATE_HZ,
-                                 target_sr=MEL_RATE_HZ, axis=-1)
-    mel = librosa.feature.melspectrogram(y=resampled, sr=MEL_RATE_HZ, n_fft=MEL_N_FFT,
-                                         hop_length=MEL_HOP, n_mels=MEL_BINS, fmin=MEL_FMIN,
-                                         fmax=MEL_FMAX)
-    return np.log(mel + np.finfo(np.float32).eps).reshape(len(windows), -1).astype(np.float32)
+def raw_audio_features(windows: np.ndarray, audio: BYOLAConfig | None = None) -> np.ndarray:
+    """Each window's log-mel spectrogram (the audio encoder's front end with the config `audio`,
+    BYOL-A's by default, before its normalization), flattened."""
+    return log_mel_spectrogram(windows, audio or BYOLAConfig()).reshape(len(windows), -1)
 
 
 def _embed(embed, inputs: np.ndarray, dim: int, what: str, batch: int, progress) -> np.ndarray:
@@ -228,7 +219,7 @@ def evaluate_encoders(trajectories: list[Trajectory], encoders, random_encoders,
     """Phase retrieval with `encoders`' embeddings, `random_encoders`' (random initialization of
     the same profile) and the raw baselines. The report has `<feature>_accuracy` for every name
     in FEATURES, the counts and the majority baseline, and the encoders' identities."""
-    indices = labelled_indices(trajectories, where)
+    indices = labelled_indices(trajectories, where, audio=encoders.audio_config)
     if (random_encoders.tactile_dim, random_encoders.audio_dim) != \
             (encoders.tactile_dim, encoders.audio_dim):
         raise EncoderEvalError(
@@ -242,11 +233,12 @@ def evaluate_encoders(trajectories: list[Trajectory], encoders, random_encoders,
             continue
         tactile, audio = traj.tactile[keep], traj.audio[keep]
         trained = embed(encoders, tactile, audio, name="encoders", progress=progress)
-        random = embed(random_encoders, tactile, audio, name="random encoders", progress=progress)
-        for name, x in (("tactile", trained["tactile"]), ("random_tactile", random["tactile"]),
+        baseline = embed(random_encoders, tactile, audio, name="random encoders",
+                         progress=progress)
+        for name, x in (("tactile", trained["tactile"]), ("random_tactile", baseline["tactile"]),
                         ("raw_tactile", raw_tactile_features(tactile)),
-                        ("audio", trained["audio"]), ("random_audio", random["audio"]),
-                        ("raw_audio", raw_audio_features(audio))):
+                        ("audio", trained["audio"]), ("random_audio", baseline["audio"]),
+                        ("raw_audio", raw_audio_features(audio, encoders.audio_config))):
             parts[name].append(x)
     features = {name: np.concatenate(x) for name, x in parts.items()}
     phase = np.concatenate([traj.phase[keep] for traj, keep in zip(trajectories, indices)])
