@@ -12,9 +12,15 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from mimictouch_drake.actions import ApplyDeltaPose
 from mimictouch_drake.demos.calibration import transform_error
-from mimictouch_drake.demos.human import (CHAIN_JOINTS, HUMAN_URDF, HumanDemoConfig,
-                                          HumanDemoEpisode, collect_human_demo, process_human_demo)
+from mimictouch_drake.demos.collect import PAPER_MIX
+from mimictouch_drake.demos.human import (HumanDemoConfig, HumanDemoEpisode, collect_human_demo,
+                                          process_human_demo)
+from mimictouch_drake.demos.human_station import (CHAIN_JOINTS, HUMAN_URDF, DemoKind,
+                                                  MakeHumanStation)
+from mimictouch_drake.demos.human_strategy import DONE, GIVE_UP, PHASE_NAMES, SLIDE
+from mimictouch_drake.panda import X_HE
 from mimictouch_drake.scenario import LoadScenario
+from mimictouch_drake.station import MakeStation
 
 ROOT = Path(__file__).resolve().parents[1]
 SEEDS = range(10)
@@ -63,13 +69,79 @@ def test_nominal_demos_succeed(nominal_results):
             assert r["outcome"] == "success" and r["insertion"].in_grasp
 
 
+def _ended_by_the_person(r, config=HumanDemoConfig()):
+    """The person said done or gave up, and the run stopped soon after, before its time limit."""
+    return (r["human_phases"][-1] in (DONE, GIVE_UP)
+            and r["sim_time_s"] <= config.give_up_time + 0.3 < config.duration)
+
+
 @pytest.mark.slow
 def test_success_depends_on_touch(default_scenario, nominal_results):
-    blanked = _run(default_scenario, SEEDS, failure_share=0.0, suboptimal_share=0.0,
+    """Blanked, the person cannot feel the rim: their slide keeps pressing for a load they cannot
+    feel, the peg jams and twists out of the grip (or they give up). Every demo, nominal or
+    blanked, ends by the person (done or given up), never by the run's time limit."""
+    blanked = _run(default_scenario, range(5), failure_share=0.0, suboptimal_share=0.0,
                    blank_touch=True)
-    nominal = sum(r["success"] for r in nominal_results)
-    assert sum(r["success"] for r in blanked) <= nominal / 2
-    assert all(r["outcome"] == "failure" for r in blanked if not r["success"])
+    nominal = sum(r["success"] for r in nominal_results) / len(nominal_results)
+    assert sum(r["success"] for r in blanked) / len(blanked) <= nominal / 2
+    for r in blanked:
+        assert _ended_by_the_person(r), (PHASE_NAMES[r["human_phases"][-1]], r["sim_time_s"])
+        if not r["success"]:
+            assert r["outcome"] == "failure"
+            assert not r["insertion"].in_grasp or r["human_phases"][-1] == GIVE_UP
+    assert all(_ended_by_the_person(r) and r["insertion"].in_grasp for r in nominal_results)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["Shift", "Tilt10", "TwoStage"])
+def test_human_inserts_by_feel_on_the_generalization_holes(scenario_file, name):
+    """The shifted hole, the 10-degree tilted hole and the two-stage flared hole: nominal demos
+    succeed after touching and sliding on the rim; the same person with touch blanked fails."""
+    scenario = LoadScenario(filename=scenario_file, scenario_name=name)
+    nominal = _run(scenario, range(3), failure_share=0.0, suboptimal_share=0.0)
+    for r in nominal:
+        assert r["success"] and r["outcome"] == "success", (name, r["insertion"])
+        assert SLIDE in r["human_phases"] and r["human_phases"][-1] == DONE
+        assert np.isin([1, 2], r["phases"]).any()  # it did touch the rim before going in
+    (blanked,) = _run(scenario, [3], failure_share=0.0, suboptimal_share=0.0, blank_touch=True)
+    assert not blanked["success"] and _ended_by_the_person(blanked), blanked["insertion"]
+
+
+def test_demo_kinds_come_in_the_configured_shares():
+    config = HumanDemoConfig(**PAPER_MIX)
+    kinds = [DemoKind(seed, config) for seed in range(400)]
+    failing = sum(k in ("careless", "quitter") for k in kinds) / len(kinds)
+    suboptimal = kinds.count("suboptimal") / len(kinds)
+    # Binomial over 400 draws: a standard deviation of 1.8 points around 15%.
+    assert abs(failing - PAPER_MIX["failure_share"]) < 0.05
+    assert abs(suboptimal - PAPER_MIX["suboptimal_share"]) < 0.05
+    assert 0.3 < kinds.count("careless") / max(1, failing * len(kinds)) < 0.7
+    assert set(DemoKind(s, HumanDemoConfig()) for s in range(50)) == {"nominal"}
+    with pytest.raises(ValueError, match="failure_share"):
+        HumanDemoConfig(failure_share=-0.1).validate()
+    with pytest.raises(ValueError, match="give_up_time"):
+        HumanDemoConfig(give_up_time=8.0).validate()
+
+
+def test_the_human_fingertip_holds_peg_and_gel_as_the_robot_hand_does(default_scenario):
+    """The tracked frame E is the robot's panda_ee: the same peg pose and gel pose relative to it
+    at the start, and the robot's start poses inside the spread of the human's."""
+    def relative(diagram, hand_body):
+        plant = diagram.GetSubsystemByName("plant")
+        context = plant.CreateDefaultContext()
+        X_WE = plant.GetBodyByName(hand_body).EvalPoseInWorld(context) @ X_HE
+        return [X_WE.InvertAndCompose(plant.GetBodyByName("peg").EvalPoseInWorld(context)),
+                X_WE.InvertAndCompose(plant.GetFrameByName("tactile_pad").CalcPoseInWorld(context)),
+                X_WE.InvertAndCompose(plant.GetFrameByName("peg_bottom").CalcPoseInWorld(context))]
+
+    robot = relative(MakeStation(default_scenario, sensors=False), "panda_hand")
+    human = relative(MakeHumanStation(default_scenario, 0, HumanDemoConfig())[0], "human_hand")
+    for X_r, X_h in zip(robot, human):
+        np.testing.assert_allclose(X_h.GetAsMatrix4(), X_r.GetAsMatrix4(), atol=2e-4)
+    config = HumanDemoConfig()
+    assert np.all(np.asarray(config.start_translation_range)
+                  >= default_scenario.start.translation_range)
+    assert np.all(np.asarray(config.start_rpy_range_deg) >= default_scenario.start.rpy_range_deg)
 
 
 @pytest.mark.slow
@@ -89,10 +161,23 @@ def test_demos_vary(nominal_results):
 
 
 @pytest.mark.slow
-def test_failure_share_gives_failed_demos(default_scenario):
-    results = _run(default_scenario, [0, 1], failure_share=1.0)
-    assert {r["kind"] for r in results} <= {"careless", "quitter"}
-    assert all(not r["success"] and r["outcome"] == "failure" for r in results)
+def test_outcome_labels_follow_what_happened(default_scenario):
+    """A careless, a quitting and a sub-optimal demo of the paper's mix: each label is what the
+    success function found (the failing kinds fail; a sub-optimal success is "suboptimal")."""
+    config = HumanDemoConfig(**PAPER_MIX)
+    seeds = {"careless": 11, "quitter": 28, "suboptimal": 4}
+    for kind, seed in seeds.items():
+        assert DemoKind(seed, config) == kind
+        r = HumanDemoEpisode(default_scenario, seed, config).run()
+        assert r["kind"] == kind
+        expected = ("failure" if not r["insertion"].success else
+                    "suboptimal" if kind == "suboptimal" else "success")
+        assert r["outcome"] == expected and r["success"] == r["insertion"].success
+        assert _ended_by_the_person(r)
+        if kind != "suboptimal":
+            assert not r["success"], (kind, r["insertion"])
+        else:
+            assert r["success"] and r["outcome"] == "suboptimal", r["insertion"]
 
 
 @pytest.mark.slow

@@ -7,6 +7,7 @@ import pytest
 
 from mimictouch_drake.cli import main
 from mimictouch_drake.data.dataset import read_dataset
+from mimictouch_drake.demos.collect import RESET_TIME_S
 from mimictouch_drake.demos.teleop import CollectTeleopDemo
 from mimictouch_drake.scenario import LoadScenario
 
@@ -37,30 +38,29 @@ def test_hand_guiding_feels_the_rim_and_the_spacemouse_does_not(scenario_file):
     the peg lands on the rim: the hand-guided operator feels it and searches; the mouse pushes."""
     from mimictouch_drake.panda import PegBottomOffset
     from mimictouch_drake.simulation import InsertionEpisode
-    from mimictouch_drake.systems.hand_guided_operator import HandGuidedOperator
-    from mimictouch_drake.systems.spacemouse_operator import SpaceMouseOperator
+    from mimictouch_drake.systems.teleop_operator import HAND_GUIDED, SPACEMOUSE, TeleopOperator
 
     phases = {}
-    for cls in (HandGuidedOperator, SpaceMouseOperator):
+    for name, preset in (("hand", HAND_GUIDED), ("mouse", SPACEMOUSE)):
         scenario = LoadScenario(filename=scenario_file, scenario_name="Default",
                                 scenario_text="{controller: {max_actions: 150}}")
         hole = np.asarray(scenario.fixture.translation) + [0.0045, 0.0, 0.0]  # it believes wrong
-        operator = cls(rate=15.0, hole_translation=hole,
-                       peg_bottom_offset=PegBottomOffset(scenario.peg), seed=1, sight_noise=0.0)
+        operator = TeleopOperator(preset=preset, rate=15.0, hole_translation=hole,
+                                  peg_bottom_offset=PegBottomOffset(scenario.peg), seed=1,
+                                  sight_noise=0.0)
+        assert operator.HasInputPort("contact_force") == (preset.touch is not None)
         episode = InsertionEpisode(scenario, policy=operator)
         episode.run(duration=8.0)
-        context = operator.GetMyContextFromRoot(episode.context)
-        phases[cls.__name__] = episode.outcome()
-        if cls is HandGuidedOperator:
-            jams = context.get_discrete_state(1).value()[0]
-            assert jams >= 1  # it felt the rim
-    assert phases["HandGuidedOperator"].peg_depth_m > phases["SpaceMouseOperator"].peg_depth_m + 0.01
+        phases[name] = episode.outcome()
+        jams = operator.jams(operator.GetMyContextFromRoot(episode.context))
+        assert jams >= 1 if name == "hand" else jams == 0  # only the hand felt the rim
+    assert phases["hand"].peg_depth_m > phases["mouse"].peg_depth_m + 0.01
 
 
 def test_collect_command_writes_a_dataset_and_reports(tmp_path, capsys):
     out = tmp_path / "hg.h5"
     assert main(["collect", "--source", "handguided", "--n", "2", "--out", str(out),
-                 "--json"]) == 0
+                 "--reset_time", "5", "--json"]) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert {"n", "successes", "usable", "sim_hours", "traj_per_hour", "usable_share",
             "wall_time_s"} <= set(report)
@@ -69,7 +69,10 @@ def test_collect_command_writes_a_dataset_and_reports(tmp_path, capsys):
     assert len(trajectories) == 2 and all(t.source == "handguided" for t in trajectories)
     hours = report["sim_hours"]
     assert report["traj_per_hour"] == pytest.approx(report["usable"] / hours)
-    assert hours * 3600 >= 2 * 20.0  # two resets at least
+    # The override replaces the source's modelled reset; each attempt is its demo plus the reset.
+    assert report["reset_time_s"] == 5.0 != RESET_TIME_S["handguided"]
+    assert hours * 3600 == pytest.approx(report["demo_time_s"] + 2 * 5.0)
+    assert 0 < report["demo_time_s"] <= 2 * 30.0
 
 
 @pytest.mark.slow
@@ -77,12 +80,17 @@ def test_throughput_ranks_as_in_the_papers_table_1(scenario_file):
     """Human > hand-guided > SpaceMouse, in usable trajectories per hour and in usable share
     (the paper: 104 > 44 > 19 per hour, 83% > 59% > 38%), on the same seeds."""
     from mimictouch_drake.demos.collect import PAPER_MIX, Collect
-    from mimictouch_drake.demos.human import HumanDemoConfig
+    from mimictouch_drake.demos.human_config import HumanDemoConfig
 
     scenario = LoadScenario(filename=scenario_file, scenario_name="Default")
     reports = {source: Collect(source, scenario, scenario_name="Default", n=4, seed=0,
                                human=HumanDemoConfig(**PAPER_MIX), progress=False).asdict()
                for source in ("human", "handguided", "spacemouse")}
+    for source, report in reports.items():  # each source with its own reset, from Table 1
+        assert report["reset_time_s"] == RESET_TIME_S[source]
+        assert report["sim_hours"] * 3600 == pytest.approx(
+            report["demo_time_s"] + report["n"] * RESET_TIME_S[source])
+    assert RESET_TIME_S["human"] < RESET_TIME_S["handguided"] < RESET_TIME_S["spacemouse"]
     rate = [reports[s]["traj_per_hour"] for s in ("human", "handguided", "spacemouse")]
     share = [reports[s]["usable_share"] for s in ("human", "handguided", "spacemouse")]
     assert rate[0] > rate[1] > rate[2], reports

@@ -1,8 +1,9 @@
 """Collecting demonstrations from a source, with the paper's throughput figures (Table 1).
 
-Throughput is counted in simulated time: each attempt takes its demo's duration plus
-`reset_time` (putting the peg back and the hand or robot at the start; the same for every
-source, so sources differ by how long their demos take and how often they are usable).
+Throughput is counted in simulated time: each attempt takes its demo's (simulated) duration plus
+the source's reset time (putting the peg back and the hand or the robot at the start), modelled
+from the paper's Table 1 (`RESET_TIME_S`); `Collect(reset_time=...)` (`collect --reset_time`)
+overrides it.
 """
 
 from __future__ import annotations
@@ -19,7 +20,20 @@ from mimictouch_drake.demos.teleop import OPERATORS, CollectTeleopDemo, DemoResu
 from mimictouch_drake.scenario import Scenario
 
 SOURCES = ("human",) + tuple(OPERATORS)
-DEFAULT_RESET_TIME = 20.0  # s per attempt
+
+# The paper's Table 1, from the time it took to collect 20 usable demos with each source: usable
+# demos per hour and attempts (20/24, 20/34, 20/52 usable). So one attempt took
+# 3600 * 20 / (rate * attempts) s: human 28.8 s, hand guiding 48.1 s, SpaceMouse 72.9 s.
+PAPER_TABLE_1 = {"human": (104.0, 24), "handguided": (44.0, 34), "spacemouse": (19.0, 52)}
+# How long the demo itself took, s: the appendix gives about 5 s per human trajectory; for the
+# teleoperated ones the paper says only that a usable one takes at most 100 actions at 5 Hz, 20 s,
+# which we take as their length (so their reset times below are lower bounds).
+PAPER_DEMO_TIME_S = {"human": 5.0, "handguided": 20.0, "spacemouse": 20.0}
+# The reset, the rest of an attempt, s: human 23.8 (put the peg back, hand to the start), hand
+# guiding 28.1 (push the arm back, re-seat the peg), SpaceMouse 52.9 (drive the arm back with the
+# mouse, re-seat the peg).
+RESET_TIME_S = {source: 3600.0 * 20 / (rate * attempts) - PAPER_DEMO_TIME_S[source]
+                for source, (rate, attempts) in PAPER_TABLE_1.items()}
 
 
 @dataclass
@@ -28,6 +42,8 @@ class CollectionReport:
     successes: int = 0
     usable: int = 0
     sim_time_s: float = 0.0  # demos plus resets
+    demo_time_s: float = 0.0  # the demos alone
+    reset_time_s: float = 0.0  # per attempt
     wall_time_s: float = 0.0
     outcomes: dict = field(default_factory=dict)
 
@@ -36,6 +52,7 @@ class CollectionReport:
         return {"n": self.n, "successes": self.successes, "usable": self.usable,
                 "sim_hours": hours, "traj_per_hour": self.usable / hours if hours else 0.0,
                 "usable_share": self.usable / self.n if self.n else 0.0,
+                "demo_time_s": self.demo_time_s, "reset_time_s": self.reset_time_s,
                 "wall_time_s": self.wall_time_s, "outcomes": dict(self.outcomes)}
 
 
@@ -45,23 +62,27 @@ def _collect_one(source: str, scenario: Scenario, scenario_name: str, seed: int,
         return CollectTeleopDemo(source, scenario, scenario_name=scenario_name, seed=seed)
     raw, info = collect_human_demo(scenario, seed, human)
     trajectory, _ = process_human_demo(raw, info, scenario_name=scenario_name)
-    # The success function already asks for the peg in within controller.max_actions (100).
-    return DemoResult(trajectory, info["success"], info["outcome"] == "success",
-                      info["sim_time_s"], info["wall_time_s"])
+    # Usable by the paper's rule (in without slipping, within 100 actions) is the success
+    # function, which asks for the peg in the grasp within controller.max_actions (100): a
+    # sub-optimal demo that got there counts, as the rule counts it (its label stays "suboptimal").
+    return DemoResult(trajectory, info["success"], info["success"], info["sim_time_s"],
+                      info["wall_time_s"])
 
 
 def Collect(source: str, scenario: Scenario, *, scenario_name: str, n: int, seed: int,
-            out=None, reset_time: float = DEFAULT_RESET_TIME, flush_every: int = 10,
+            out=None, reset_time: float | None = None, flush_every: int = 10,
             human: HumanDemoConfig | None = None, usable_only: bool = False,
             progress: bool = True) -> CollectionReport:
     """Runs `n` demos from `source` (seeds seed, seed + 1, ...), appends the trajectories to
     the dataset `out` every `flush_every` demos (an interruption keeps what was appended; each
-    append rewrites the file, so appending every demo would cost quadratic time), and counts."""
+    append rewrites the file, so appending every demo would cost quadratic time), and counts.
+    `reset_time` (s per attempt) defaults to the source's RESET_TIME_S."""
     if source not in SOURCES:
         raise ValueError(f"source: expected one of {list(SOURCES)}, got '{source}'")
-    if n <= 0 or reset_time < 0:
-        raise ValueError("n must be > 0 and reset_time >= 0")
-    report = CollectionReport()
+    reset_time = RESET_TIME_S[source] if reset_time is None else float(reset_time)
+    if n <= 0 or not reset_time >= 0:
+        raise ValueError(f"n must be > 0 and reset_time >= 0 s, got n={n}, reset_time={reset_time}")
+    report = CollectionReport(reset_time_s=reset_time)
     pending = []
     start = time.perf_counter()
     attempts = 3 * n if usable_only else n
@@ -74,6 +95,7 @@ def Collect(source: str, scenario: Scenario, *, scenario_name: str, n: int, seed
         report.n += 1
         report.successes += demo.success
         report.usable += demo.usable
+        report.demo_time_s += demo.sim_time_s
         report.sim_time_s += demo.sim_time_s + reset_time
         outcome = demo.trajectory.outcome
         report.outcomes[outcome] = report.outcomes.get(outcome, 0) + 1

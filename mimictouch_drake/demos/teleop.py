@@ -18,12 +18,11 @@ from mimictouch_drake.demos.alignment import make_trajectory
 from mimictouch_drake.panda import PegBottomOffset
 from mimictouch_drake.scenario import Scenario
 from mimictouch_drake.simulation import InsertionEpisode
-from mimictouch_drake.systems.hand_guided_operator import HandGuidedOperator
-from mimictouch_drake.systems.spacemouse_operator import SpaceMouseOperator
+from mimictouch_drake.systems.teleop_operator import HAND_GUIDED, SPACEMOUSE, TeleopOperator
 
 TELEOP_RATE_HZ = 5.0  # the paper records teleoperated demos at 5 Hz
 USABLE_ACTIONS = 100  # the paper's usability rule: done within 100 recorded actions
-OPERATORS = {"spacemouse": SpaceMouseOperator, "handguided": HandGuidedOperator}
+OPERATORS = {"spacemouse": SPACEMOUSE, "handguided": HAND_GUIDED}  # their presets
 
 
 @dataclass
@@ -51,8 +50,8 @@ def CollectTeleopDemo(source: str, scenario: Scenario, *, scenario_name: str, se
     c = scenario.controller
     c.max_actions = int(round(time_limit * c.policy_rate))
     scenario.start.seed = seed
-    operator = OPERATORS[source](
-        rate=c.policy_rate, hole_translation=scenario.fixture.translation,
+    operator = TeleopOperator(
+        preset=OPERATORS[source], rate=c.policy_rate, hole_translation=scenario.fixture.translation,
         peg_bottom_offset=PegBottomOffset(scenario.peg), seed=seed)
     start = time.perf_counter()
     episode = InsertionEpisode(scenario, policy=operator, log_sensors=True)
