@@ -202,8 +202,9 @@ def MakeParser() -> argparse.ArgumentParser:
     col.add_argument("--n", type=int, required=True, help="number of demos")
     col.add_argument("--seed", type=int, default=0, help="seed of the first demo")
     col.add_argument("--out", required=True, help="dataset file (.h5); appended to if it exists")
-    col.add_argument("--reset_time", type=float, default=20.0,
-                     help="simulated seconds to reset between attempts (for throughput)")
+    col.add_argument("--reset_time", type=float, default=None,
+                     help="simulated seconds to reset between attempts (for throughput); default: "
+                          "the source's, from the paper's Table 1 (demos/collect.py)")
     col.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     col.set_defaults(run=_collect)
 
