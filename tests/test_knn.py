@@ -209,3 +209,13 @@ def test_bad_input_is_named(library, keys):
         DemoLibrary.from_keys(**keys, k=10_000)
     with pytest.raises(ValueError, match="tactile"):
         DemoLibrary.from_keys(**{**keys, "tactile": keys["tactile"][:5]}, k=1)
+
+
+def test_rotation_vectors_match_scipy():
+    from mimictouch_drake.learning.knn import rotation_vectors
+
+    r = Rotation.random(500, random_state=1)
+    np.testing.assert_allclose(rotation_vectors(r.as_matrix()), r.as_rotvec(), atol=1e-12)
+    small = Rotation.from_rotvec([[1e-9, 0, 0], [0, 0, 0], [0, 0.5, 0]]).as_matrix()
+    np.testing.assert_allclose(rotation_vectors(small), [[1e-9, 0, 0], [0, 0, 0], [0, 0.5, 0]],
+                               atol=1e-15)

@@ -71,7 +71,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from mimictouch_drake.files import WriteAtomically
 from mimictouch_drake.learning.action_mse import ACTION_SIZE, action_range, normalized_action_mse
@@ -148,11 +147,45 @@ def _poses(X_WE, what: str) -> np.ndarray:
     return X
 
 
+def rotation_vectors(R) -> np.ndarray:
+    """(N, 3) axis-times-angle vectors (angle in [0, pi]) of (N, 3, 3) rotation matrices, through
+    the unit quaternion (Shepperd's method, taking the largest of its four components first)."""
+    R = np.asarray(R, dtype=np.float64)
+    t = np.trace(R, axis1=1, axis2=2)
+    diag = np.stack([R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]], axis=1)
+    q = np.empty((len(R), 4))  # w, x, y, z
+    case = np.argmax(np.concatenate([t[:, None], diag], axis=1), axis=1)
+    for c in range(4):
+        rows = case == c
+        if not rows.any():
+            continue
+        r = R[rows]
+        if c == 0:
+            s = 2.0 * np.sqrt(1.0 + t[rows])
+            q[rows] = np.stack([s / 4, (r[:, 2, 1] - r[:, 1, 2]) / s, (r[:, 0, 2] - r[:, 2, 0]) / s,
+                                (r[:, 1, 0] - r[:, 0, 1]) / s], axis=1)
+        else:
+            i, j, k = c - 1, c % 3, (c + 1) % 3
+            s = 2.0 * np.sqrt(1.0 + r[:, i, i] - r[:, j, j] - r[:, k, k])
+            qq = np.empty((rows.sum(), 4))
+            qq[:, 0] = (r[:, k, j] - r[:, j, k]) / s
+            qq[:, 1 + i] = s / 4
+            qq[:, 1 + j] = (r[:, j, i] + r[:, i, j]) / s
+            qq[:, 1 + k] = (r[:, k, i] + r[:, i, k]) / s
+            q[rows] = qq
+    q[q[:, 0] < 0] *= -1.0  # the angle in [0, pi]
+    v = np.linalg.norm(q[:, 1:], axis=1)
+    angle = 2.0 * np.arctan2(v, q[:, 0])
+    # angle / sin(angle / 2), which tends to 2 as the angle goes to 0.
+    scale = np.where(v > 1e-12, angle / np.where(v > 1e-12, v, 1.0), 2.0)
+    return q[:, 1:] * scale[:, None]
+
+
 def pose_features(X_WE, R_ref) -> np.ndarray:
     """(N, 6): [p_WE, rotation vector of R_ref^T R_WE] (before the scaling by s_p and s_r)."""
     X = _poses(X_WE, "X_WE")
     R = np.asarray(R_ref, dtype=np.float64).T @ X[:, :3, :3]
-    return np.concatenate([X[:, :3, 3], Rotation.from_matrix(R).as_rotvec()], axis=1)
+    return np.concatenate([X[:, :3, 3], rotation_vectors(R)], axis=1)
 
 
 def _weights_vector(weights) -> np.ndarray:
@@ -423,39 +456,37 @@ class DemoLibrary:
                                   axis=1).astype(np.float32)
             index = faiss.IndexFlatL2(keys.shape[1])
             index.add(np.ascontiguousarray(keys))
-            self._index = (index, float(np.einsum("ij,ij->i", keys, keys).max()))
+            projected = [self._projections[m].keys.astype(np.float64) for m, _ in self._active()]
+            self._index = (index, float(np.einsum("ij,ij->i", keys, keys).max()), projected)
         return self._index
 
-    def _faiss_neighbours(self, q: dict, k: int, chunk: int = 16):
+    def _faiss_neighbours(self, q: dict, k: int, chunk: int = 8):
         """Exact neighbours from faiss candidates (see the module docstring). Q' uses the inputs
         scaled by their weights, so that sum_m w_m d_m >= sum_m w_m d'_m >= sqrt(Q')."""
-        index, max_norm2 = self._faiss_index()
+        index, max_norm2, projected = self._faiss_index()
         active = self._active()
         parts = self._project(q)
         qp = np.concatenate([w * part for (_, w), part in zip(active, parts)]).astype(np.float32)
         # faiss's float32 distances are ||x||^2 + ||q||^2 - 2 x.q: allow for their rounding.
         slack = 1e-5 * (float(qp @ qp) + max_norm2)
         N = len(self)
-        c = min(N, max(8 * k, 64))
+        c = min(N, max(16 * k, 256))  # a flat index reads every key anyway; c costs little
         while True:
             d2, found = index.search(qp[None], c)
             candidates = found[0][found[0] >= 0]
             # Each candidate's lower bound sum_m w_m d'_m, lowered a little for float32 keys.
             lower = np.zeros(len(candidates))
-            for (m, w), part in zip(active, parts):
-                keys = self._projections[m].keys[candidates].astype(np.float64)
-                lower += w * np.sqrt(np.square(keys - part).sum(axis=1))
+            for (_, w), part, keys in zip(active, parts, projected):
+                lower += w * np.sqrt(np.square(keys[candidates] - part).sum(axis=1))
             lower = lower * (1.0 - 1e-5) - 1e-5
             by_bound = np.argsort(lower, kind="stable")
             rows, exact = [], []
-            kth = np.inf
-            for start in range(0, len(by_bound), chunk):
-                if lower[by_bound[start]] > kth:
-                    break
-                rows.append(candidates[by_bound[start:start + chunk]])
+            kth, start, size = np.inf, 0, max(chunk, k)
+            while start < len(by_bound) and lower[by_bound[start]] <= kth:
+                rows.append(candidates[by_bound[start:start + size]])
                 exact.append(self.distances(q, rows[-1]))
-                if sum(map(len, rows)) >= k:
-                    kth = np.partition(np.concatenate(exact), k - 1)[k - 1]
+                kth = np.partition(np.concatenate(exact), k - 1)[k - 1]
+                start, size = start + size, 2 * size  # fewer, larger chunks where few are pruned
             rows, exact = np.concatenate(rows), np.concatenate(exact)
             order = np.lexsort((rows, exact))[:k]
             if c >= N or np.sqrt(max(float(d2[0, -1]) - slack, 0.0)) > exact[order[-1]]:
