@@ -1,5 +1,6 @@
-"""`mimictouch evaluate` (closed-loop rollouts of a policy, mimictouch_drake/eval/rollouts.py) and
-`mimictouch ablation` (none / T / A / T+A, mimictouch_drake/eval/ablation.py)."""
+"""`mimictouch evaluate` (closed-loop rollouts of a policy, mimictouch_drake/eval/rollouts.py),
+`mimictouch ablation` (none / T / A / T+A, mimictouch_drake/eval/ablation.py) and
+`mimictouch pipeline` (demos -> encoders -> library -> closed loop, mimictouch_drake/eval/pipeline.py)."""
 
 from __future__ import annotations
 
@@ -96,6 +97,31 @@ def _ablation(args, load_scenario) -> int:
     return 0
 
 
+def _pipeline(args, load_scenario) -> int:
+    import time
+
+    from mimictouch_drake.eval.pipeline import RunPipeline
+    from mimictouch_drake.eval.rollouts import PolicySpec
+
+    start = time.perf_counter()
+    scenario = load_scenario(args)
+    result = RunPipeline(scenario, scenario_name=args.scenario_name, out=args.out,
+                         quick=args.quick, seed=args.seed, processes=args.processes)
+    if args.graphviz:
+        spec = PolicySpec("knn", library=str(Path(args.out) / "library.npz"),
+                          encoders=str(Path(args.out) / "encoders"))
+        WriteRolloutDiagram(scenario, spec, args.seed, args.graphviz)
+    print((Path(args.out) / "report.md").read_text())
+    wall = time.perf_counter() - start
+    print(f"pipeline: report written to {args.out}/report.md in {wall:.0f} s")
+    if args.json:
+        r = result.numbers["rollouts"]
+        print(json.dumps({"offline_mse": result.numbers["offline_mse"], "knn": r["knn"],
+                          "openloop": r["openloop"], "stage_times_s": result.stage_times_s,
+                          "wall_time_s": wall}))
+    return 0
+
+
 def add_commands(commands, add_scenario_arguments, load_scenario) -> None:
     ev = commands.add_parser(
         "evaluate", help="closed-loop rollouts of a policy from randomized start poses: "
@@ -127,3 +153,18 @@ def add_commands(commands, add_scenario_arguments, load_scenario) -> None:
                     "rollout outcomes")
     ab.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     ab.set_defaults(run=lambda args: _ablation(args, load_scenario))
+
+    pipe = commands.add_parser(
+        "pipeline", help="the pipeline on a scenario: collect human demos, train the encoders "
+                         "(cpu profile), build the library, evaluate the kNN policy in closed "
+                         "loop against open-loop replay, write a report")
+    add_scenario_arguments(pipe)
+    pipe.add_argument("--out", required=True, help="folder for every stage's output and "
+                      "report.md (a run resumes from what is there)")
+    pipe.add_argument("--quick", action="store_true", help="a small version in a few minutes")
+    pipe.add_argument("--seed", type=int, default=0, help="seed of the demos, the training and "
+                      "the first rollout")
+    pipe.add_argument("--processes", type=int,
+                      help="rollout worker processes (default: one per core)")
+    pipe.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    pipe.set_defaults(run=lambda args: _pipeline(args, load_scenario))

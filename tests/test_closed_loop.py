@@ -13,8 +13,9 @@ from mimictouch_drake.systems.differential_ik import POSITION_MARGIN
 from mimictouch_drake.systems.open_loop_policy import OpenLoopPolicy
 
 
-def _record(episode: InsertionEpisode):
-    """Runs the episode, recording the controller's action and joint command after every step."""
+def _record(episode: InsertionEpisode, also=None):
+    """Runs the episode, recording the controller's action and joint command after every step
+    (and calling `also` with the root context, when given)."""
     controller = episode.diagram.GetSubsystemByName("controller")
     station = episode.diagram.GetSubsystemByName("station")
     times, actions, commands, measured = [], [], [], []
@@ -26,6 +27,8 @@ def _record(episode: InsertionEpisode):
         commands.append(controller.GetOutputPort("panda.position").Eval(c).copy())
         measured.append(station.GetOutputPort("panda.state_estimated").Eval(
             station.GetMyContextFromRoot(root_context))[:7].copy())
+        if also is not None:
+            also(root_context)
         return EventStatus.Succeeded()
 
     episode.simulator.set_monitor(monitor)
@@ -63,3 +66,54 @@ def test_ik_keeps_the_joint_limits_when_the_policy_asks_for_more(scenario_file):
     # The yaw really drove joint 7 to its (margined) limit: the limit did the stopping.
     assert max(commands[:, 6].max() - (upper[6] - POSITION_MARGIN),
                (lower[6] + POSITION_MARGIN) - commands[:, 6].min()) > -1e-3
+
+
+@pytest.mark.slow
+def test_the_knn_controller_acts_only_at_policy_steps_from_what_the_station_senses(scenario_file):
+    """The whole controller (encoders, kNN, composer, integrator, IK) on the station's tactile
+    image and audio window: its action changes only at 15 Hz steps, and it is the library's
+    prediction for what the encoders make of the station's outputs at that step."""
+    from mimictouch_drake.learning.encoders import Encoders
+    from mimictouch_drake.learning.knn import DemoLibrary
+    from mimictouch_drake.systems.knn_policy import MakeKnnPolicy
+
+    from test_rollouts import _descent, _trajectory
+
+    traj = _trajectory(_descent(n=10, step=0.006))
+    rng = np.random.default_rng(0)
+    traj.tactile = rng.integers(0, 255, (len(traj), 240, 320, 3), dtype=np.uint8)
+    traj.audio = rng.normal(0, 0.01, (len(traj), 22050)).astype(np.float32)
+    encoders = Encoders.random(profile="cpu", seed=0)
+    library = DemoLibrary.build([traj], encoders, k=3)
+    scenario = RolloutScenario(LoadScenario(filename=scenario_file, scenario_name="Default",
+                                            scenario_text="{controller: {max_actions: 12}}"), 1)
+    episode = InsertionEpisode(scenario, policy=MakeKnnPolicy(library, encoders))
+    controller = episode.diagram.GetSubsystemByName("controller")
+    graph = controller.GetGraphvizString(max_depth=2)
+    for name in ("tactile_encoder", "audio_encoder", "knn_policy", "action_composer",
+                 "pose_target_integrator", "differential_ik"):
+        assert name in graph
+    station = episode.diagram.GetSubsystemByName("station")
+    rate = scenario.controller.policy_rate
+    seen = {}  # policy step k -> what the station outputs as the step's updates begin
+
+    def snapshot(root_context):
+        t = root_context.get_time()
+        if abs(t * rate - round(t * rate)) < 1e-9:
+            sc = station.GetMyContextFromRoot(root_context)
+            seen[round(t * rate)] = (
+                station.GetOutputPort("tactile.image").Eval(sc).data[:, :, :3].copy(),
+                np.array(station.GetOutputPort("audio.window").Eval(sc), dtype=np.float32),
+                station.GetOutputPort("ee.X_WE").Eval(sc).GetAsMatrix4())
+
+    times, actions, _, _ = _record(episode, also=snapshot)
+    _changes_only_at_policy_steps(times, actions, rate)
+    # The action after step k is the library's prediction for what the encoders make of the
+    # station's outputs at step k (Drake's updates at t read the values from before t).
+    for k in (3, 7, 11):
+        image, window, X_WE = seen[k]
+        expected, _, _ = library.query(encoders.embed_tactile(image[None])[0],
+                                       encoders.embed_audio(window[None])[0], X_WE)
+        after = np.flatnonzero(times > k / rate + 1e-9)[0]
+        assert np.any(expected != 0)
+        np.testing.assert_allclose(actions[after], expected, atol=1e-9)
