@@ -51,10 +51,11 @@ def main() -> None:
     X_WP = tactile.PadPose(tactile_context)
     tactile_ms = _best_ms(lambda: tactile.Render(contact, X_WP, 1), 50)
 
-    microphone = station.GetSubsystemByName("contact_microphone")
-    microphone_context = microphone.GetMyContextFromRoot(episode.context)
-    state = microphone.AllocateDiscreteVariables()
-    audio_ms = _best_ms(lambda: microphone.Synthesize(microphone_context, state), 200)
+    synthesizer = station.GetSubsystemByName("contact_microphone").synthesizer
+    synthesizer_context = synthesizer.GetMyContextFromRoot(episode.context)
+    state = synthesizer.AllocateDiscreteVariables()
+    state.SetFrom(synthesizer_context.get_discrete_state())
+    audio_ms = _best_ms(lambda: synthesizer.Synthesize(synthesizer_context, state), 200)
 
     bare = _realtime_factor(scenario, args.duration, sensors=False)
     with_sensors = _realtime_factor(scenario, args.duration, sensors=True)
