@@ -16,7 +16,8 @@ DEFAULT_SCENARIO_FILE = DIAGRAMS_DIR / "insertion.yaml"
 # `add_commands(commands, add_scenario_arguments, load_scenario)` adding its subparsers.
 _COMMAND_MODULES: tuple[str, ...] = ("mimictouch_drake.cli_rollouts",
                                      "mimictouch_drake.cli_eval_encoders",
-                                     "mimictouch_drake.cli_policy")
+                                     "mimictouch_drake.cli_policy",
+                                     "mimictouch_drake.cli_encoders")
 
 
 def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
