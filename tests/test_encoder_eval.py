@@ -250,3 +250,17 @@ def test_eval_encoders_command_names_a_missing_dataset_or_encoders(demos, tmp_pa
     dataset = write_dataset(tmp_path / "demos.h5", demos[:2])
     assert main(["eval-encoders", "--dataset", str(dataset), "--encoders", str(tmp_path)]) == 1
     assert "no encoders file" in capsys.readouterr().err
+
+
+def test_principal_components_match_the_exact_ones():
+    from mimictouch_drake.eval.encoder_eval import principal_components
+
+    rng = np.random.default_rng(6)
+    basis, _ = np.linalg.qr(rng.normal(size=(300, 3)))
+    x = (rng.normal(size=(400, 3)) * [10.0, 5.0, 1.0]) @ basis.T + 0.1 * rng.normal(size=(400, 300))
+    centred = x - x.mean(axis=0)
+    exact = centred @ np.linalg.svd(centred, full_matrices=False)[2][:2].T
+    fast = principal_components(x + 7.0)  # the mean is removed
+    for i in range(2):
+        assert abs(np.corrcoef(fast[:, i], exact[:, i])[0, 1]) > 0.9999
+        assert np.var(fast[:, i]) == pytest.approx(np.var(exact[:, i]), rel=1e-6)

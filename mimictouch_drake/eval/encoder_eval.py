@@ -258,10 +258,19 @@ _TITLES = {"tactile": "tactile, trained", "random_tactile": "tactile, random ini
            "random_audio": "audio, random init", "raw_audio": "audio, raw log-mel"}
 
 
-def principal_components(x: np.ndarray, n: int = 2) -> np.ndarray:
-    """The projection of the rows of `x` on their first `n` principal components."""
+def principal_components(x: np.ndarray, n: int = 2, *, oversampling: int = 10,
+                         power_iterations: int = 4, seed: int = 0) -> np.ndarray:
+    """The projection of the rows of `x` on their first `n` principal components, by randomized
+    subspace iteration (Halko, Martinsson and Tropp, 2011): a few products with `x` instead of a
+    full SVD of a (thousands x thousands) matrix."""
     centred = np.asarray(x, np.float64) - np.mean(x, axis=0)
-    _, _, vt = np.linalg.svd(centred, full_matrices=False)
+    width = min(n + oversampling, *centred.shape)
+    q = centred @ np.random.default_rng(seed).normal(size=(centred.shape[1], width))
+    for _ in range(power_iterations):
+        q, _ = np.linalg.qr(q)
+        q = centred @ (centred.T @ q)
+    q, _ = np.linalg.qr(q)
+    _, _, vt = np.linalg.svd(q.T @ centred, full_matrices=False)
     return centred @ vt[:n].T
 
 
