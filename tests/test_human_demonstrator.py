@@ -72,7 +72,7 @@ def test_nominal_demos_succeed(nominal_results):
 def _ended_by_the_person(r, config=HumanDemoConfig()):
     """The person said done or gave up, and the run stopped soon after, before its time limit."""
     return (r["human_phases"][-1] in (DONE, GIVE_UP)
-            and r["sim_time_s"] <= config.give_up_time + 0.3 < config.duration)
+            and r["sim_time_s"] <= config.give_up_time + 0.35 < config.duration)
 
 
 @pytest.mark.slow

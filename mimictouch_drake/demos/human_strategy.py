@@ -101,8 +101,11 @@ class HumanStrategy:
     def _fingertip(self, R_FE: RotationMatrix, p_FL: np.ndarray, lowest: bool) -> np.ndarray:
         return fingertip_for_point(R_FE, p_FL, lowest=lowest, **self._peg)
 
-    def _centre_by_drop(self, x: np.ndarray) -> np.ndarray:
-        """The hole's centre where the edge's drop over the rim puts it (F)."""
+    def _centre(self, x: np.ndarray) -> np.ndarray:
+        """Where the person believes the hole's centre is (F): where the edge's drop over the rim
+        puts it; a careless person, who did not slide, takes the point where the edge touched."""
+        if self._style.kind == CARELESS:
+            return x[_SDROP] * self._u
         return (x[_SDROP] + self._r_hole) * self._u
 
     def step(self, x: np.ndarray, t: float, X_WE: RigidTransform, pad_force, audio) -> np.ndarray:
@@ -201,11 +204,8 @@ class HumanStrategy:
             x[_TILT] = float(np.arccos(np.clip(-now.R_F.col(2)[2], -1.0, 1.0)))
         move["R"] = self._R_target(x[_TILT])
         lowest = self._lowest(now.X_FE)
-        if style.kind == CARELESS:
-            centre = lowest * [1, 1, 0]
-        else:
-            centre = self._centre_by_drop(x)
-        target_B = np.array([centre[0], centre[1], min(0.0, lowest[2])])
+        target_B = self._centre(x)
+        target_B[2] = min(0.0, lowest[2])
         move["p"] = self._fingertip(move["R"], target_B, lowest=False)
         move["w"], move["v"] = 2.0, 0.08
         if x[_TILT] <= 0.0 and np.linalg.norm(move["p"] - now.p_F) < 1e-3:
@@ -226,10 +226,9 @@ class HumanStrategy:
             r = min(0.004, 0.002 + 0.002 * x[_WIGGLE])
             angle = 12.0 * x[_WIGGLE]
             if self._style.kind == CARELESS:
-                p[:2] = now.p_F[:2] + r * 0.3 * np.array([np.cos(angle), np.sin(angle)])
-            else:
-                centre = self._fingertip(now.R_F, self._centre_by_drop(x), lowest=False)[:2]
-                p[:2] = centre + r * np.array([np.cos(angle), np.sin(angle)])
+                r *= 0.3  # a half-hearted wiggle
+            centre = self._fingertip(now.R_F, self._centre(x), lowest=False)[:2]
+            p[:2] = centre + r * np.array([np.cos(angle), np.sin(angle)])
         move["p"], move["R"], move["v"] = p, self._R_target(0.0), 0.1
         if depth >= self._insert_depth:
             move["phase"] = DONE
