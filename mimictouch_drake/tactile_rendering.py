@@ -29,22 +29,27 @@ class PadGrid:
 
 
 def _faces(surface):
-    """(vertices in W (N, 3), list of vertex-index arrays, pressure at each vertex (N,))."""
+    """(vertices in W (N, 3), pressure at each vertex (N,), vertex counts of the faces (F,),
+    the faces' vertex indices one face after another (sum of counts,))."""
     if surface.is_triangle():
         mesh, fld = surface.tri_mesh_W(), surface.tri_e_MN()
-        faces = [np.array([mesh.element(f).vertex(i) for i in range(3)])
-                 for f in range(mesh.num_elements())]
+        indices = np.array([[t.vertex(i) for i in range(3)] for t in mesh.triangles()],
+                           dtype=np.intp).reshape(-1)
+        counts = np.full(mesh.num_elements(), 3, dtype=np.intp)
     else:
         mesh, fld = surface.poly_mesh_W(), surface.poly_e_MN()
-        data, faces, i = mesh.face_data(), [], 0
+        data = np.asarray(mesh.face_data(), dtype=np.intp)  # [n, v0 .. vn-1, n, ...]
+        heads, i = [], 0
         while i < len(data):
-            n = data[i]
-            faces.append(np.asarray(data[i + 1:i + 1 + n]))
-            i += n + 1
+            heads.append(i)
+            i += data[i] + 1
+        heads = np.asarray(heads, dtype=np.intp)
+        counts = data[heads]
+        indices = np.delete(data, heads)
     count = mesh.num_vertices()
-    vertices = np.array([mesh.vertex(v) for v in range(count)])
-    pressure = np.array([fld.EvaluateAtVertex(v) for v in range(count)])
-    return vertices, faces, pressure
+    vertices = np.array(list(map(mesh.vertex, range(count))))
+    pressure = np.fromiter(map(fld.EvaluateAtVertex, range(count)), float, count)
+    return vertices, pressure, counts, indices
 
 
 def _planes(uv: np.ndarray, values: np.ndarray, corners: np.ndarray) -> np.ndarray:
@@ -65,34 +70,46 @@ def _planes(uv: np.ndarray, values: np.ndarray, corners: np.ndarray) -> np.ndarr
 
 @dataclass
 class ContactPolygons:
-    """The pad's contact polygons projected onto the gel plane, lowest pressure first: vertex
-    pixel coordinates in fixed point (SUBPIXEL_BITS), and per face the planes a u + b v + c of
-    pressure (Pa) and indentation (m, depth below the gel) in full-resolution pixels."""
+    """The pad's contact polygons projected onto the gel plane, lowest pressure first: their
+    vertices' pixel coordinates in fixed point (SUBPIXEL_BITS), one polygon after another, the
+    number of vertices of each, and per polygon the planes a u + b v + c of pressure (Pa) and
+    indentation (m, depth below the gel) in full-resolution pixels."""
 
-    points: list
-    pressure_planes: np.ndarray
-    depth_planes: np.ndarray
+    vertices: np.ndarray  # (sum of counts, 2) int32
+    counts: np.ndarray  # (F,)
+    pressure_planes: np.ndarray  # (F, 3)
+    depth_planes: np.ndarray  # (F, 3)
 
 
 def ProjectContact(surfaces, X_WP, grid: PadGrid) -> ContactPolygons:
     """Projects the contact surfaces into the pad's pixel grid (see ContactPolygons)."""
     if not surfaces:
-        return ContactPolygons([], np.zeros((0, 3)), np.zeros((0, 3)))
+        return ContactPolygons(np.zeros((0, 2), np.int32), np.zeros(0, np.intp),
+                               np.zeros((0, 3)), np.zeros((0, 3)))
     X_PW = X_WP.inverse()
     R, p = X_PW.rotation().matrix(), X_PW.translation()
-    keys, points, pressure_planes, depth_planes = [], [], [], []
+    keys, vertices, counts, pressure_planes, depth_planes = [], [], [], [], []
     for surface in surfaces:
-        vertices_W, faces, vertex_pressure = _faces(surface)
+        vertices_W, vertex_pressure, face_counts, indices = _faces(surface)
         vertices_P = vertices_W @ R.T + p
         uv = grid.ToPixels(vertices_P)
         fixed = np.round(uv * (1 << SUBPIXEL_BITS)).astype(np.int32)
-        corners = np.array([[f[0], f[len(f) // 3], f[(2 * len(f)) // 3]] for f in faces])
+        starts = np.cumsum(face_counts) - face_counts
+        corners = indices[np.stack([starts, starts + face_counts // 3,
+                                    starts + (2 * face_counts) // 3], axis=1)]
         pressure_planes.append(_planes(uv, vertex_pressure, corners))
         depth_planes.append(_planes(uv, -vertices_P[:, 2], corners))
         keys.append(vertex_pressure[corners].mean(axis=1))
-        points.extend(fixed[face] for face in faces)
+        vertices.append(fixed[indices])
+        counts.append(face_counts)
     order = np.argsort(np.concatenate(keys), kind="stable")
-    return ContactPolygons([points[i] for i in order], np.concatenate(pressure_planes)[order],
+    counts = np.concatenate(counts)
+    # Each polygon's vertex rows, polygon after polygon in the sorted order.
+    starts, sorted_counts = (np.cumsum(counts) - counts)[order], counts[order]
+    rows = np.arange(sorted_counts.sum()) + np.repeat(
+        starts - (np.cumsum(sorted_counts) - sorted_counts), sorted_counts)
+    return ContactPolygons(np.concatenate(vertices)[rows], sorted_counts,
+                           np.concatenate(pressure_planes)[order],
                            np.concatenate(depth_planes)[order])
 
 
@@ -103,18 +120,19 @@ def RasterizePlanes(polygons: ContactPolygons, planes: np.ndarray, grid: PadGrid
     zero). Where polygons overlap in projection, the later (higher-pressure) one wins."""
     shape = (-(-grid.height // step), -(-grid.width // step))
     field = np.zeros(shape, np.float32)
-    if not polygons.points:
+    if not len(polygons.counts):
         return field
     # Coarse pixel (i, j) is centred on the full-resolution point u = step j + (step - 1) / 2.
     shift = ((step - 1) << SUBPIXEL_BITS) // 2
-    points = [(p - shift) // step for p in polygons.points] if step > 1 else polygons.points
+    vertices = (polygons.vertices - shift) // step if step > 1 else polygons.vertices
     a, b, c = np.asarray(planes, dtype=np.float64).T
-    coefficients = np.zeros((3, len(points) + 1), np.float32)  # column 0: no contact
+    coefficients = np.zeros((3, len(polygons.counts) + 1), np.float32)  # column 0: no contact
     coefficients[:, 1:] = [a * step, b * step, c + (a + b) * (step - 1) / 2]
     face_ids = np.zeros(shape, np.int32)
-    for i, face in enumerate(points, start=1):
+    faces = np.split(vertices, np.cumsum(polygons.counts)[:-1])
+    for i, face in enumerate(faces, start=1):
         cv2.fillPoly(face_ids, [face], i, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
-    corners = np.concatenate(points) >> SUBPIXEL_BITS
+    corners = vertices >> SUBPIXEL_BITS
     c0, r0 = np.maximum(corners.min(axis=0), 0)
     c1, r1 = np.minimum(corners.max(axis=0) + 2, [shape[1], shape[0]])
     if c0 >= c1 or r0 >= r1:
@@ -199,15 +217,19 @@ class NoiseBank:
 
 def ShadeGel(background: np.ndarray, indentation: np.ndarray, pixel_size: float,
              optics: GelOptics, noise: np.ndarray | None = None,
-             out: np.ndarray | None = None) -> np.ndarray:
+             out: np.ndarray | None = None,
+             scratch: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """The sensor image: the background, shaded by the pressed gel's normals, plus `noise`.
 
     `background` is float32 (H, W, 3); `indentation` (m) is on the pad's grid or on a grid
     coarsened by a whole factor (the gel spreads an indentation over several pixels, so the
     shading is smooth and is interpolated back to full resolution). The uint8 result is written
-    into `out` when given.
+    into `out` when given. `scratch`: two float32 (H, W, 3) arrays to work in, so that a frame
+    allocates no full-size arrays.
     """
-    image = background + 0.5  # + 0.5: the uint8 conversion below truncates
+    image, shading = scratch if scratch is not None else (np.empty_like(background),
+                                                          np.empty_like(background))
+    np.add(background, 0.5, out=image)  # + 0.5: the uint8 conversion below truncates
     if np.any(indentation > 0):
         step = background.shape[1] / indentation.shape[1]
         sigma = optics.spread_sigma / (pixel_size * step)
@@ -222,7 +244,7 @@ def ShadeGel(background: np.ndarray, indentation: np.ndarray, pixel_size: float,
         normals = cv2.merge([-d_cols * nz, d_rows * nz, nz])
         delta = cv2.transform(normals, np.ascontiguousarray(M.T)) - flat
         if delta.shape[:2] != image.shape[:2]:
-            delta = cv2.resize(delta, (image.shape[1], image.shape[0]),
+            delta = cv2.resize(delta, (image.shape[1], image.shape[0]), dst=shading,
                                interpolation=cv2.INTER_LINEAR)
         image += delta
     if noise is not None:

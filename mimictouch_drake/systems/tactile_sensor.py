@@ -79,6 +79,8 @@ class TactileSensor(LeafSystem):
         self._X_BP = pad_frame.GetFixedPoseInBodyFrame()
         self._background = config.optics.Background(config.width, config.height, config.seed)
         self._background_float = self._background.astype(np.float32)
+        self._scratch = (np.empty_like(self._background_float),
+                         np.empty_like(self._background_float))
         self._noise = NoiseBank(self._background.shape, config.seed) if config.noise_std > 0 else None
         self._contact = self.DeclareAbstractInputPort(
             "contact_results", plant.get_contact_results_output_port().Allocate())
@@ -128,7 +130,7 @@ class TactileSensor(LeafSystem):
             noise = self._noise.Sample(np.random.default_rng([c.seed, frame_index]))
             noise = noise * c.noise_std if c.noise_std != 1.0 else noise
         ShadeGel(self._background_float, indentation, c.pixel_size, c.optics, noise,
-                 out=image.mutable_data)
+                 out=image.mutable_data, scratch=self._scratch)
         force = np.zeros(3)
         if X_WP is not None:
             F_P = X_WP.rotation().inverse() @ force_W
