@@ -16,6 +16,7 @@ from mimictouch_drake import MODELS_DIR
 from mimictouch_drake.audio_synthesis import (friction_filter, friction_noise,
                                               resonator_coefficients, ring_modes)
 from mimictouch_drake.systems.contact_microphone import ContactMicrophone
+from mimictouch_drake.systems.fixture_contact_sampler import UnpackContactSamples
 
 FS = 44100
 CHUNK = 2940  # 44.1 kHz / 15 Hz
@@ -163,18 +164,56 @@ def test_drop_on_rim_is_loud(drop, contact_model):
     assert 20 * np.log10(_rms(window) / FLOOR) > 20.0
 
 
-def test_scraping_has_more_high_frequency_energy_than_resting():
-    # "lagged": SAP's convex approximation makes a sliding contact glide, so that the peg hops
-    # (contact in half of the steps) and the sound is a rattle of impacts, not scraping.
-    windows = {}
-    for speed in (0.05, 0.0):  # 0.05 m/s slides the peg 4 cm across the block top in 0.8 s
+@pytest.fixture(scope="module")
+def slides():
+    """The upright peg on the block top, slid at 0.05 m/s (4 cm in 0.8 s) and at rest, 0.8 s.
+
+    "lagged": SAP's convex approximation makes a sliding contact glide, so that the peg hops
+    (contact in half of the steps) and the sound is a rattle of impacts, not scraping.
+    """
+    rigs = {}
+    for speed in (0.05, 0.0):
         rig = Rig(slide_speed=speed, approximation="lagged")
         rig.advance(0.8 + 1e-3)
-        windows[speed] = rig.window()  # audio of 0.3-0.8 s: the settling click has died out
         assert rig.num_contacts() > 0  # the peg stayed on the block
+        rigs[speed] = rig
+    return rigs
+
+
+def test_scraping_has_more_high_frequency_energy_than_resting(slides):
+    # Audio of 0.3-0.8 s: the settling click has died out.
+    windows = {speed: rig.window() for speed, rig in slides.items()}
     scrape, rest = _band_energy(windows[0.05], 2000), _band_energy(windows[0.0], 2000)
     assert scrape > 30 * rest  # > 15 dB (about 22 dB seen)
     assert _rms(windows[0.0]) == pytest.approx(FLOOR, rel=0.2)
+
+
+def test_sampler_levels_are_the_attenuated_weight_and_the_slip(slides):
+    period = 0.002  # the microphone's default contact_sample_period
+    for speed, rig in slides.items():
+        sampler = rig.mic.GetSubsystemByName("fixture_contact_sampler")
+        count, times, forces, drives = UnpackContactSamples(
+            sampler.GetOutputPort("contact_samples").Eval(
+                sampler.GetMyContextFromRoot(rig.context)))
+        assert count == round(0.8 / period) + 1  # samples at 0, 2 ms, ..., 0.8 s
+        order = np.argsort(times)
+        np.testing.assert_allclose(np.diff(times[order]), period, rtol=1e-9)
+        assert times[order[-1]] == pytest.approx(0.8)
+        # The peg's weight presses on the block; the level is it, attenuated over the distance
+        # from the contact to the microphone.
+        plant_context = rig.plant.GetMyContextFromRoot(rig.context)
+        results = rig.plant.get_contact_results_output_port().Eval(plant_context)
+        (info,) = [results.hydroelastic_contact_info(i)
+                   for i in range(results.num_hydroelastic_contacts())]
+        d = np.linalg.norm(info.contact_surface().centroid() - P_WM)
+        weight = rig.plant.GetBodyByName("peg").default_mass() * 9.81
+        force, drive = forces[order[-1]], drives[order[-1]]
+        assert force == pytest.approx(weight / (1 + d / 0.1), rel=0.01)
+        # The friction drive is that level times the slip speed: the peg's speed on the block.
+        v_peg = rig.plant.GetBodyByName("peg").EvalSpatialVelocityInWorld(
+            plant_context).translational()
+        assert drive / force == pytest.approx(np.linalg.norm(v_peg), rel=0.02, abs=1e-6)
+        assert (drive / force > 0.04) == (speed > 0)  # about 0.044 m/s at 0.05 (damping drive)
 
 
 def test_windows_overlap_exactly_and_stream_is_continuous(drop):
