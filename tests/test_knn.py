@@ -94,10 +94,26 @@ def test_prediction_is_softmax_weighted_mean_of_weighted_sum_of_distances(keys):
         assert serials.tolist() == keys["serials"][nearest].tolist()
 
 
+@pytest.fixture(scope="module")
+def large():
+    """More keys than the faiss search's first candidate sets (256), so that its bounds decide."""
+    keys = _trajectory_keys(n_traj=50, T=40, seed=1)
+    return keys, DemoLibrary.from_keys(**keys, k=3, search_rank=6)
+
+
 @pytest.mark.parametrize("weights", [(1, 1, 1), (0, 0, 1), (1, 0, 1), (0, 1, 1), (2.0, 0.5, 0.1),
                                      (1, 1, 0)])
-def test_numpy_and_faiss_give_identical_neighbours(library, keys, weights):
+def test_numpy_and_faiss_give_identical_neighbours(large, weights, monkeypatch):
+    keys, library = large
     lib = library.with_weights(weights, k=5)
+    final_at_first = []  # whether the candidates' bound settled each query
+    rerank = DemoLibrary._rerank
+
+    def counted(self, q, k, rows, lower, kth=np.inf, chunk=8):
+        final_at_first.append(kth == np.inf)
+        return rerank(self, q, k, rows, lower, kth, chunk)
+
+    monkeypatch.setattr(DemoLibrary, "_rerank", counted)
     for noise in (0.05, 0.5, 3.0):
         for yT, yA, X in _queries(keys, 15, seed=int(10 * noise)):
             q = lib.query_keys(yT, yA, X)
@@ -105,6 +121,8 @@ def test_numpy_and_faiss_give_identical_neighbours(library, keys, weights):
             b, db = lib.neighbours(q, method="faiss")
             np.testing.assert_array_equal(a, b)
             np.testing.assert_array_equal(da, db)
+    if weights == (1, 1, 1):  # both ways of settling a query were taken
+        assert any(final_at_first) and not all(final_at_first)
 
 
 def test_numpy_and_faiss_agree_on_ties(keys):

@@ -43,14 +43,16 @@ distances, bit for bit):
 * ``faiss``: each input is projected on the library's leading `search_rank` principal directions U
   (a seeded randomized range finder) plus one coordinate for the norm of what is left,
   ``[U^T (x - mu), ||(I - U U^T)(x - mu)||]``; the distance between two projected keys is never
-  larger than the true one. A flat (exact) faiss L2 index over the projected inputs, each scaled by
-  its weight, returns the c keys with the smallest Q' = sum_m (w_m d'_m)^2. Every other key has
-  sum_m w_m d_m >= sum_m w_m d'_m >= sqrt(Q') >= sqrt(Q'_c) (a sum of non-negative terms is at least
-  their Euclidean norm). Among the candidates, exact distances (computed as in the numpy method) are
-  taken in the order of their lower bounds sum_m w_m d'_m until the next bound exceeds the k-th
-  exact distance so far, then sorted the same way; when sqrt(Q'_c) exceeds the k-th distance the
-  answer is final, otherwise c grows (up to every key). Only a few full keys are read per query.
-  Both bounds are lowered slightly for float32 rounding, which can only add work, never drop a key.
+  larger than the true one. One flat (exact) faiss L2 index per input returns the c keys with the
+  smallest projected distance d'_m; a key among none of these candidate sets has d'_m >= D_m (the
+  c-th smallest) in every input, so its distance is at least B = sum_m w_m D_m. For the union of
+  the candidates, exact distances (computed as in the numpy method) are taken in the order of their
+  lower bounds sum_m w_m d'_m until the next bound exceeds the k-th exact distance so far, then
+  sorted the same way; when B exceeds the k-th distance the answer is final, otherwise c grows (up
+  to every key, 8 times more each round, the k-th distance so far bounding the rerank). Only a few
+  full keys are read per query. The bounds are lowered slightly for float32 rounding, which can
+  only add work, never drop a key. The indexes do not depend on the weights, so `with_weights`
+  copies share them; faiss runs on one thread (one query at a time).
 
 ``auto`` uses numpy for libraries of up to 256 keys and faiss above.
 
@@ -100,8 +102,7 @@ def max_pairwise_distance(X, *, exact_limit: int = 4096, starts: int = 8,
 
     def distances_from(x):  # by blocks of rows, so that no float64 copy of X is made
         x = np.asarray(x, dtype=np.float64)
-        return np.concatenate([np.sqrt(np.square(X[s:s + 8192].astype(np.float64) - x).sum(axis=1))
-                               for s in range(0, N, 8192)])
+        return np.concatenate([np.linalg.norm(X[s:s + 8192] - x, axis=1) for s in range(0, N, 8192)])
 
     if N <= exact_limit:
         X64 = X.astype(np.float64)
@@ -253,7 +254,8 @@ class DemoLibrary:
 
     def __init__(self, *, keys: dict, scales: dict, R_ref, pose_part_scales, projections: dict,
                  actions, trajectory_ids, serials, k: int, k_choices, validation_mse, weights,
-                 encoders_identity: str, scales_exact: dict, search: str = "auto"):
+                 encoders_identity: str, scales_exact: dict, search: str = "auto",
+                 indexes: dict | None = None):
         self._keys = keys
         self.scales = scales
         self.scales_exact = scales_exact
@@ -272,7 +274,7 @@ class DemoLibrary:
             raise ValueError(f"search: expected one of {list(SEARCH_METHODS)}, got {search!r}")
         self.search = search
         self.action_low, self.action_high = action_range(self.actions)
-        self._index = None
+        self._indexes = indexes if indexes is not None else {}
         N = len(self.actions)
         if not 1 <= self.k <= N:
             raise ValueError(f"k: expected 1 <= k <= {N} (the number of keys), got {self.k}")
@@ -372,7 +374,8 @@ class DemoLibrary:
                            trajectory_ids=self.trajectory_ids, serials=self.serials,
                            k=self.k if k is None else k, k_choices=self.k_choices,
                            validation_mse=self.validation_mse, weights=weights,
-                           encoders_identity=self.encoders_identity, search=self.search)
+                           encoders_identity=self.encoders_identity, search=self.search,
+                           indexes=self._indexes)
 
     # Properties ------------------------------------------------------------------------------
 
@@ -448,50 +451,66 @@ class DemoLibrary:
             parts.append(np.concatenate([z, [np.linalg.norm(c - p.basis @ z)]]))
         return parts
 
-    def _faiss_index(self):
-        if self._index is None:
+    def _faiss_index(self, modality: str):
+        """(flat faiss L2 index of the modality's projected keys, their largest squared norm, the
+        projected keys in float64), made once and shared by `with_weights` copies."""
+        if modality not in self._indexes:
             import faiss
 
-            keys = np.concatenate([w * self._projections[m].keys for m, w in self._active()],
-                                  axis=1).astype(np.float32)
+            keys = np.ascontiguousarray(self._projections[modality].keys, dtype=np.float32)
+            # One query at a time: faiss's OpenMP threads cost more than they give (tens of ms on
+            # a busy machine, against about 1 ms on one thread for 20,000 keys).
+            faiss.omp_set_num_threads(1)
             index = faiss.IndexFlatL2(keys.shape[1])
-            index.add(np.ascontiguousarray(keys))
-            projected = [self._projections[m].keys.astype(np.float64) for m, _ in self._active()]
-            self._index = (index, float(np.einsum("ij,ij->i", keys, keys).max()), projected)
-        return self._index
+            index.add(keys)
+            self._indexes[modality] = (index, float(np.einsum("ij,ij->i", keys, keys).max()),
+                                       keys.astype(np.float64))
+        return self._indexes[modality]
 
-    def _faiss_neighbours(self, q: dict, k: int, chunk: int = 8):
-        """Exact neighbours from faiss candidates (see the module docstring). Q' uses the inputs
-        scaled by their weights, so that sum_m w_m d_m >= sum_m w_m d'_m >= sqrt(Q')."""
-        index, max_norm2, projected = self._faiss_index()
+    def _rerank(self, q: dict, k: int, rows, lower, kth: float = np.inf, chunk: int = 8):
+        """The k nearest of `rows` by exact distance, sorted by (distance, index): exact distances
+        are taken in the order of the rows' lower bounds `lower` until the next bound exceeds the
+        k-th exact distance so far (or the given upper bound `kth` of it)."""
+        by_bound = np.argsort(lower, kind="stable")
+        chosen, exact = [], []
+        start, size = 0, max(chunk, k)
+        while start < len(by_bound) and lower[by_bound[start]] <= kth:
+            chosen.append(rows[by_bound[start:start + size]])
+            exact.append(self.distances(q, chosen[-1]))
+            all_exact = np.concatenate(exact)
+            if len(all_exact) >= k:
+                kth = min(kth, np.partition(all_exact, k - 1)[k - 1])
+            start, size = start + size, 2 * size  # fewer, larger chunks where few are pruned
+        chosen, exact = np.concatenate(chosen), np.concatenate(exact)
+        order = np.lexsort((chosen, exact))[:k]
+        return chosen[order], exact[order]
+
+    def _faiss_neighbours(self, q: dict, k: int):
+        """Exact neighbours from faiss candidates (see the module docstring)."""
         active = self._active()
+        indexes = [self._faiss_index(m) for m, _ in active]
         parts = self._project(q)
-        qp = np.concatenate([w * part for (_, w), part in zip(active, parts)]).astype(np.float32)
-        # faiss's float32 distances are ||x||^2 + ||q||^2 - 2 x.q: allow for their rounding.
-        slack = 1e-5 * (float(qp @ qp) + max_norm2)
         N = len(self)
         c = min(N, max(16 * k, 256))  # a flat index reads every key anyway; c costs little
+        kth = np.inf
         while True:
-            d2, found = index.search(qp[None], c)
-            candidates = found[0][found[0] >= 0]
-            # Each candidate's lower bound sum_m w_m d'_m, lowered a little for float32 keys.
+            bound, found = 0.0, []
+            for (_, w), (index, max_norm2, _), part in zip(active, indexes, parts):
+                d2, ids = index.search(part.astype(np.float32)[None], c)
+                found.append(ids[0][ids[0] >= 0])
+                # faiss's float32 distances are ||x||^2 + ||q||^2 - 2 x.q: allow for rounding.
+                slack = 1e-5 * (float(part @ part) + max_norm2)
+                bound += w * np.sqrt(max(float(d2[0, -1]) - slack, 0.0))
+            candidates = np.unique(np.concatenate(found))
             lower = np.zeros(len(candidates))
-            for (_, w), part, keys in zip(active, parts, projected):
+            for (_, w), part, (_, _, keys) in zip(active, parts, indexes):
                 lower += w * np.sqrt(np.square(keys[candidates] - part).sum(axis=1))
-            lower = lower * (1.0 - 1e-5) - 1e-5
-            by_bound = np.argsort(lower, kind="stable")
-            rows, exact = [], []
-            kth, start, size = np.inf, 0, max(chunk, k)
-            while start < len(by_bound) and lower[by_bound[start]] <= kth:
-                rows.append(candidates[by_bound[start:start + size]])
-                exact.append(self.distances(q, rows[-1]))
-                kth = np.partition(np.concatenate(exact), k - 1)[k - 1]
-                start, size = start + size, 2 * size  # fewer, larger chunks where few are pruned
-            rows, exact = np.concatenate(rows), np.concatenate(exact)
-            order = np.lexsort((rows, exact))[:k]
-            if c >= N or np.sqrt(max(float(d2[0, -1]) - slack, 0.0)) > exact[order[-1]]:
-                return rows[order], exact[order]
-            c = min(N, 4 * c)
+            rows, exact = self._rerank(q, k, candidates, lower * (1.0 - 1e-5) - 1e-5, kth)
+            if c >= N or bound * (1.0 - 1e-5) > exact[-1]:
+                return rows, exact
+            # The inputs single out different keys: more candidates, with the k-th distance so
+            # far as an upper bound of the final one.
+            kth, c = float(exact[-1]), min(N, 8 * c)
 
     def predict(self, indices, distances) -> np.ndarray:
         """softmax(-distance)-weighted mean of the neighbours' actions."""
