@@ -1,12 +1,14 @@
 """Speed of the simulated sensors.
 
-    python benchmarks/sensor_speed.py [--json]
+    python benchmarks/sensor_speed.py [--scenario_name Shift] [--repeats 3] [--json]
 
 Prints: the tactile frame time at the configured size (240 x 320) on a real grasp contact
 (target <= 3 ms), the audio synthesis time per 1/15 s chunk with the peg striking and sliding
-on the rim (target <= 1 ms), and the real-time factor of the scripted insertion on Shift (which
-touches the fixture) with both sensors against the bare station in the same run (target: >= 0.9
-of the bare figure).
+on the rim (target <= 1 ms), and the real-time factor of the scripted insertion (Shift touches
+the fixture) with both sensors against the bare station in the same run (target: >= 0.9 of the
+bare figure). The bare and the sensing station run alternately `--repeats` times and the best
+run of each counts; the same ratio in CPU time of the simulating thread is printed too, which
+a busy machine disturbs less than wall time.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
+import time
 import timeit
 
 import pydrake.common  # noqa: F401
@@ -29,17 +33,25 @@ def _best_ms(f, number: int) -> float:
     return min(timeit.repeat(f, number=number, repeat=5)) / number * 1e3
 
 
-def _realtime_factor(scenario, duration: float, sensors: bool) -> float:
+def _timed_run(scenario, duration: float, sensors: bool) -> tuple[float, float]:
+    """(wall s, CPU s of this thread) of one episode of `duration` simulated seconds."""
     episode = InsertionEpisode(scenario, sensors=sensors)
-    return episode.run(duration=duration).realtime_factor
+    cpu = time.thread_time()
+    wall = episode.run(duration=duration).wall_time_s
+    return wall, time.thread_time() - cpu
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--scenario_name", default="Shift", help="scenario in insertion.yaml")
     parser.add_argument("--duration", type=float, default=3.0, help="simulated seconds per run")
+    parser.add_argument("--repeats", type=int, default=3, help="runs of each station, best kept")
     args = parser.parse_args()
-    scenario = LoadScenario(filename=DIAGRAMS_DIR / "insertion.yaml", scenario_name="Shift")
+    if args.repeats < 1:
+        parser.error(f"--repeats must be >= 1, got {args.repeats}")
+    scenario = LoadScenario(filename=DIAGRAMS_DIR / "insertion.yaml",
+                            scenario_name=args.scenario_name)
 
     episode = InsertionEpisode(scenario)
     episode.simulator.Initialize()
@@ -57,21 +69,31 @@ def main() -> None:
     state.SetFrom(synthesizer_context.get_discrete_state())
     audio_ms = _best_ms(lambda: synthesizer.Synthesize(synthesizer_context, state), 200)
 
-    bare = _realtime_factor(scenario, args.duration, sensors=False)
-    with_sensors = _realtime_factor(scenario, args.duration, sensors=True)
+    runs = {False: [], True: []}
+    for _ in range(args.repeats):
+        for sensors in (False, True):
+            runs[sensors].append(_timed_run(scenario, args.duration, sensors))
+    (bare_wall, bare_cpu), (wall, cpu) = (
+        (min(w for w, _ in runs[s]), min(c for _, c in runs[s])) for s in (False, True))
+    bare, with_sensors = args.duration / bare_wall, args.duration / wall
     c = scenario.tactile
-    figures = {"tactile_frame_ms": round(tactile_ms, 3), "tactile_size": [c.height, c.width],
-               "audio_chunk_ms": round(audio_ms, 3),
+    figures = {"scenario": args.scenario_name, "tactile_frame_ms": round(tactile_ms, 3),
+               "tactile_size": [c.height, c.width], "audio_chunk_ms": round(audio_ms, 3),
                "realtime_factor_bare": round(bare, 3),
                "realtime_factor_with_sensors": round(with_sensors, 3),
-               "sensors_over_bare": round(with_sensors / bare, 3)}
+               "sensors_over_bare": round(with_sensors / bare, 3),
+               "cpu_s_bare": round(bare_cpu, 3), "cpu_s_with_sensors": round(cpu, 3),
+               "cpu_sensors_over_bare": round(bare_cpu / cpu, 3),
+               "load_average_1min": round(os.getloadavg()[0], 2)}
     if args.json:
         print(json.dumps(figures))
     else:
         print(f"tactile frame ({c.height} x {c.width}): {tactile_ms:.2f} ms  (target <= 3 ms)")
         print(f"audio chunk synthesis (1/15 s):  {audio_ms:.3f} ms  (target <= 1 ms)")
-        print(f"real-time factor, Shift, {args.duration:.1f} s: bare {bare:.2f}x, with sensors "
-              f"{with_sensors:.2f}x, ratio {with_sensors / bare:.2f}  (target >= 0.9)")
+        print(f"real-time factor, {args.scenario_name}, {args.duration:.1f} s: bare {bare:.2f}x, "
+              f"with sensors {with_sensors:.2f}x, ratio {with_sensors / bare:.2f}  "
+              f"(target >= 0.9); in CPU time {bare_cpu / cpu:.2f}; load average "
+              f"{os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":
