@@ -13,7 +13,7 @@ from pydrake.systems.framework import LeafSystem
 _NORMAL_FACES = 4
 
 
-def UnpackContactSamples(samples: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+def UnpackContactSamples(samples: np.ndarray) -> tuple:
     """(count, times, forces, drives) of a `contact_samples` vector: the number of samples taken
     so far and three ring-buffer views (sample i is in slot i % capacity; unused slots: NaN time)."""
     capacity = (len(samples) - 1) // 3
