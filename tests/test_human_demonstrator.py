@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
@@ -123,7 +124,8 @@ def test_demo_kinds_come_in_the_configured_shares():
         HumanDemoConfig(give_up_time=8.0).validate()
 
 
-def test_the_human_fingertip_holds_peg_and_gel_as_the_robot_hand_does(default_scenario):
+def test_the_human_fingertip_holds_peg_and_gel_as_the_robot_hand_does(default_scenario,
+                                                                       scenario_file):
     """The tracked frame E is the robot's panda_ee: the same peg pose and gel pose relative to it
     at the start, and the robot's start poses inside the spread of the human's."""
     def relative(diagram, hand_body):
@@ -139,9 +141,11 @@ def test_the_human_fingertip_holds_peg_and_gel_as_the_robot_hand_does(default_sc
     for X_r, X_h in zip(robot, human):
         np.testing.assert_allclose(X_h.GetAsMatrix4(), X_r.GetAsMatrix4(), atol=2e-4)
     config = HumanDemoConfig()
-    assert np.all(np.asarray(config.start_translation_range)
-                  >= default_scenario.start.translation_range)
-    assert np.all(np.asarray(config.start_rpy_range_deg) >= default_scenario.start.rpy_range_deg)
+    names = yaml.safe_load(Path(scenario_file).read_text())
+    for name in names:  # the human starts around the robot's nominal start, spread wider
+        start = LoadScenario(filename=scenario_file, scenario_name=name).start
+        assert np.all(np.asarray(config.start_translation_range) >= start.translation_range), name
+        assert np.all(np.asarray(config.start_rpy_range_deg) >= start.rpy_range_deg), name
 
 
 @pytest.mark.slow

@@ -16,7 +16,9 @@ order. Each trajectory group has T aligned samples:
 
     time         (T,)        float64  s, sample times on the 1/rate_hz grid (spacing 1/rate_hz)
     X_WE         (T, 4, 4)   float64  fingertip / end-effector pose in the robot base frame W, after
-                                      calibration (homogeneous, rotation orthonormal, det +1)
+                                      calibration (homogeneous, rotation orthonormal, det +1); a
+                                      human's fingertip frame E is the robot's `panda_ee` (between
+                                      the pads, the peg held at the same X_EP: data/dataset.py)
     action       (T, 6)      float64  [dx dy dz droll dpitch dyaw] from sample k to k+1 as
                                       `mimictouch_drake.actions.DeltaPoseBetween` gives it; the last
                                       row is zeros

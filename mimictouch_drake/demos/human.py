@@ -7,7 +7,8 @@ and an info dict; `process_human_demo` runs the paper's processing (hand-eye cal
 to the robot frame, outlier removal and low-pass, alignment to 15 Hz) to a Trajectory with source
 "human". Its X_WE is the tracked fingertip frame E in the robot base frame, the frame the robot's
 `ee.X_WE` reports (see demos/human_station.py for how E and the peg relate in both hands), off by
-the calibration's error (a few mm, under a degree).
+the calibration's error (each demo draws its own six grips: a median of 0.5 mm and 0.06 degrees,
+at most 1.1 mm and 0.12 degrees over seeds 0-29).
 """
 
 from __future__ import annotations
