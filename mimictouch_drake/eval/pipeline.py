@@ -5,7 +5,8 @@ interrupted run resumes where it stopped):
 
 1. `demos/`: the paper's human sets (`demos.collect.CollectPaperSets`): mixed-quality demos for
    representation learning, good ones for the library, held-out good ones for testing;
-2. `encoders/`: the tactile (BYOL) and audio (BYOL-A) encoders trained on the representation set;
+2. `encoders/`: the tactile (BYOL) and audio (BYOL-A) encoders trained on the representation set
+   (resumed from their checkpoint);
 3. `library.npz`: the kNN demonstration library of the library set;
 4. the offline MSE on the noisy test set (`eval/offline.py`);
 5. closed-loop rollouts of the kNN policy and, as the paper's baseline, of open-loop replay of
@@ -69,16 +70,14 @@ def _demos(scenario, scenario_name, out: Path, size: PipelineSize, seed: int, re
     return {name: dataset_info(f) for name, f in zip(SETS, files)}
 
 
-def _encoders(out: Path, size: PipelineSize, seed: int, result) -> str:
-    from mimictouch_drake.learning.encoders import ENCODERS_FILE
+def _encoders(out: Path, size: PipelineSize, seed: int) -> str:
+    """Trains (or, after an interruption, goes on training: `train_encoders` resumes from its
+    checkpoint and trains nothing when every epoch is done) the cpu-profile encoders."""
     from mimictouch_drake.learning.training import train_encoders
 
     folder = out / "encoders"
-    if (folder / ENCODERS_FILE).exists():
-        result.skipped.append("encoders")
-    else:
-        train_encoders(out / "demos" / "representation.h5", folder, profile="cpu", seed=seed,
-                       epochs=size.epochs)
+    train_encoders(out / "demos" / "representation.h5", folder, profile="cpu", seed=seed,
+                   epochs=size.epochs)
     return str(folder)
 
 
@@ -134,7 +133,7 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out, quick: bool = Fa
 
     demos = _demos(scenario, scenario_name, out, size, seed, result)
     stage("demos")
-    encoders_dir = _encoders(out, size, seed, result)
+    encoders_dir = _encoders(out, size, seed)
     stage("encoders")
     library, encoders, library_path = _library(out, encoders_dir, result)
     stage("library")
