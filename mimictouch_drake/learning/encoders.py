@@ -64,7 +64,7 @@ PROFILES = {
         tactile=BYOLConfig(backbone="resnet18", image_size=128, projector_hidden_dim=1024,
                            predictor_hidden_dim=1024),
         audio=BYOLAConfig(feature_dim=512, projector_hidden_dim=1024, predictor_hidden_dim=1024),
-        epochs=4, batch_size=32, samples_per_epoch=0),
+        epochs=3, batch_size=32, samples_per_epoch=3200),
     "paper": EncoderProfile(
         name="paper",
         tactile=BYOLConfig(backbone="resnet50", image_size=256),
