@@ -215,42 +215,52 @@ class NoiseBank:
         return self._fields[k, dy:dy + h, dx:dx + w]
 
 
-def ShadeGel(background: np.ndarray, indentation: np.ndarray, pixel_size: float,
-             optics: GelOptics, noise: np.ndarray | None = None,
-             out: np.ndarray | None = None,
-             scratch: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
-    """The sensor image: the background, shaded by the pressed gel's normals, plus `noise`.
+class GelShader:
+    """Shades one sensor's frames: the background, shaded by the pressed gel's normals, plus noise.
 
-    `background` is float32 (H, W, 3); `indentation` (m) is on the pad's grid or on a grid
-    coarsened by a whole factor (the gel spreads an indentation over several pixels, so the
-    shading is smooth and is interpolated back to full resolution). The uint8 result is written
-    into `out` when given. `scratch`: two float32 (H, W, 3) arrays to work in, so that a frame
-    allocates no full-size arrays.
+    Holds the sensor's background (float32, + 0.5 for the truncating uint8 conversion) and two
+    full-size work arrays, so that a frame allocates no full-size arrays and makes few passes over
+    them (the cost of a frame on a busy machine is mostly memory traffic).
     """
-    image, shading = scratch if scratch is not None else (np.empty_like(background),
-                                                          np.empty_like(background))
-    np.add(background, 0.5, out=image)  # + 0.5: the uint8 conversion below truncates
-    if np.any(indentation > 0):
-        step = background.shape[1] / indentation.shape[1]
-        sigma = optics.spread_sigma / (pixel_size * step)
-        height = -(cv2.GaussianBlur(indentation, (0, 0), sigma) if sigma > 0 else indentation)
-        d_rows, d_cols = np.gradient(height, pixel_size * step)
-        nz = 1.0 / np.sqrt(d_rows * d_rows + d_cols * d_cols + 1.0)
-        # Unit normal (-dh/dx, -dh/dy, 1) * nz, with dh/dy = -d_rows (rows run along -y).
+
+    def __init__(self, background: np.ndarray, pixel_size: float, optics: GelOptics):
+        """`background`: the image of the unpressed gel, uint8 (H, W, 3)."""
+        self._background_half = background.astype(np.float32) + 0.5
+        self._image = np.empty_like(self._background_half)
+        self._shading = np.empty_like(self._background_half)
+        self._pixel_size = pixel_size
+        self._optics = optics
         lights = optics.LightDirections()
         to_rgb = optics.shading_gain * np.asarray(optics.light_colors)
-        M = (lights.T @ to_rgb).astype(np.float32)  # normal component -> RGB change
-        flat = (lights[:, 2] @ to_rgb).astype(np.float32)  # the unpressed gel's shading
-        normals = cv2.merge([-d_cols * nz, d_rows * nz, nz])
-        delta = cv2.transform(normals, np.ascontiguousarray(M.T)) - flat
-        if delta.shape[:2] != image.shape[:2]:
-            delta = cv2.resize(delta, (image.shape[1], image.shape[0]), dst=shading,
-                               interpolation=cv2.INTER_LINEAR)
-        image += delta
-    if noise is not None:
-        image += noise
-    np.clip(image, 0, 255, out=image)
-    if out is None:
-        return image.astype(np.uint8)
-    np.copyto(out, image, casting="unsafe")
-    return out
+        self._M_T = np.ascontiguousarray((lights.T @ to_rgb).astype(np.float32).T)
+        self._flat = (lights[:, 2] @ to_rgb).astype(np.float32)  # the unpressed gel's shading
+
+    def Shade(self, indentation: np.ndarray, noise: np.ndarray | None = None,
+              out: np.ndarray | None = None) -> np.ndarray:
+        """The uint8 image (written into `out` when given) for `indentation` (m), on the pad's
+        grid or on a grid coarsened by a whole factor (the gel spreads an indentation over several
+        pixels, so the shading is smooth and is interpolated back to full resolution)."""
+        image = self._image
+        if np.any(indentation > 0):
+            optics, pixel_size = self._optics, self._pixel_size
+            step = image.shape[1] / indentation.shape[1]
+            sigma = optics.spread_sigma / (pixel_size * step)
+            height = -(cv2.GaussianBlur(indentation, (0, 0), sigma) if sigma > 0 else indentation)
+            d_rows, d_cols = np.gradient(height, pixel_size * step)
+            nz = 1.0 / np.sqrt(d_rows * d_rows + d_cols * d_cols + 1.0)
+            # Unit normal (-dh/dx, -dh/dy, 1) * nz, with dh/dy = -d_rows (rows run along -y).
+            normals = cv2.merge([-d_cols * nz, d_rows * nz, nz])
+            delta = cv2.transform(normals, self._M_T) - self._flat
+            if delta.shape[:2] != image.shape[:2]:
+                delta = cv2.resize(delta, (image.shape[1], image.shape[0]), dst=self._shading,
+                                   interpolation=cv2.INTER_LINEAR)
+            np.add(self._background_half, delta, out=image)
+            if noise is not None:
+                image += noise
+        elif noise is not None:
+            np.add(self._background_half, noise, out=image)
+        else:
+            np.copyto(image, self._background_half)
+        if out is None:
+            out = np.empty(image.shape, np.uint8)
+        return np.clip(image, 0, 255, out=out, casting="unsafe")

@@ -7,8 +7,8 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgb8U
 
-from mimictouch_drake.tactile_rendering import (SHADING_STEP, GelOptics, NoiseBank, PadGrid,
-                                                ProjectContact, RasterizePlanes, ShadeGel)
+from mimictouch_drake.tactile_rendering import (SHADING_STEP, GelOptics, GelShader, NoiseBank,
+                                                PadGrid, ProjectContact, RasterizePlanes)
 
 
 @dataclass
@@ -78,9 +78,7 @@ class TactileSensor(LeafSystem):
         self._pad_body = int(pad_frame.body().index())
         self._X_BP = pad_frame.GetFixedPoseInBodyFrame()
         self._background = config.optics.Background(config.width, config.height, config.seed)
-        self._background_float = self._background.astype(np.float32)
-        self._scratch = (np.empty_like(self._background_float),
-                         np.empty_like(self._background_float))
+        self._shader = GelShader(self._background, config.pixel_size, config.optics)
         self._noise = NoiseBank(self._background.shape, config.seed) if config.noise_std > 0 else None
         self._contact = self.DeclareAbstractInputPort(
             "contact_results", plant.get_contact_results_output_port().Allocate())
@@ -129,8 +127,7 @@ class TactileSensor(LeafSystem):
         if self._noise is not None:
             noise = self._noise.Sample(np.random.default_rng([c.seed, frame_index]))
             noise = noise * c.noise_std if c.noise_std != 1.0 else noise
-        ShadeGel(self._background_float, indentation, c.pixel_size, c.optics, noise,
-                 out=image.mutable_data, scratch=self._scratch)
+        self._shader.Shade(indentation, noise, out=image.mutable_data)
         force = np.zeros(3)
         if X_WP is not None:
             F_P = X_WP.rotation().inverse() @ force_W
