@@ -137,3 +137,22 @@ def test_parallel_rollouts_equal_serial_ones_and_the_csv_holds_them(tmp_path, sc
     summary = parallel.summary()
     assert summary["n"] == 2 and summary["successes"] == 0
     assert summary["ci_low"] == 0.0 and 0 < summary["ci_high"] < 1
+
+
+def test_evaluate_command_prints_the_summary_as_json_and_writes_the_csv(tmp_path, capsys):
+    import json
+
+    from mimictouch_drake.cli import main
+
+    demo = write_dataset(tmp_path / "demo.h5", [_trajectory(_descent())])
+    out = tmp_path / "outcomes.csv"
+    code = main(["evaluate", "--policy", "openloop", "--demo", str(demo), "--n", "1",
+                 "--seed", "2", "--processes", "1", "--csv", str(out), "--json",
+                 "--scenario_text", "{controller: {max_actions: 6}}"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(summary) == {"successes", "n", "success_rate", "ci_low", "ci_high", "wall_time_s"}
+    assert summary["n"] == 1 and summary["successes"] == 0
+    assert [r["seed"] for r in csv.DictReader(open(out))] == ["2"]
+    assert main(["evaluate", "--policy", "knn", "--n", "1"]) == 1
+    assert "--library" in capsys.readouterr().err
