@@ -102,10 +102,11 @@ class TactileSensor(LeafSystem):
         """The image of the unpressed gel (height x width x 3, uint8)."""
         return self._background.copy()
 
-    def Render(self, contact_results, X_WP, frame_index: int):
+    def Render(self, contact_results, X_WP, frame_index: int, out=None):
         """One frame: (ImageRgb8U, ContactPolygons, [normal, shear_x, shear_y]) for the given
-        contact results and pad pose X_WP; `frame_index` seeds its noise. The pressure map is
-        drawn from the polygons only when the `pressure_map` output is asked for."""
+        contact results and pad pose X_WP; `frame_index` seeds its noise. The image is drawn into
+        `out` when given. The pressure map is drawn from the polygons only when the
+        `pressure_map` output is asked for."""
         c = self._config
         surfaces = []
         force_W = np.zeros(3)
@@ -122,7 +123,7 @@ class TactileSensor(LeafSystem):
                 surfaces.append(surface)
         polygons = ProjectContact(surfaces, X_WP, self._grid)
         indentation = RasterizePlanes(polygons, polygons.depth_planes, self._grid, SHADING_STEP)
-        image = ImageRgb8U(c.width, c.height)
+        image = out if out is not None else ImageRgb8U(c.width, c.height)
         noise = None
         if self._noise is not None:
             noise = self._noise.Sample(np.random.default_rng([c.seed, frame_index]))
@@ -145,7 +146,8 @@ class TactileSensor(LeafSystem):
     def _update(self, context, state):
         X_WP = self.PadPose(context)
         frame_index = int(round(context.get_time() * self._config.rate))
-        image, polygons, force = self.Render(self._contact.Eval(context), X_WP, frame_index)
-        state.get_mutable_abstract_state(self._image).set_value(image)
+        # Drawn straight into the new state's image (a copy of the last frame's).
+        image = state.get_mutable_abstract_state(self._image).get_mutable_value()
+        _, polygons, force = self.Render(self._contact.Eval(context), X_WP, frame_index, image)
         state.get_mutable_abstract_state(self._polygons).set_value(polygons)
         state.get_mutable_discrete_state(self._force).set_value(force)
