@@ -1,6 +1,7 @@
 """`mimictouch evaluate` (closed-loop rollouts of a policy, mimictouch_drake/eval/rollouts.py),
 `mimictouch ablation` (none / T / A / T+A, mimictouch_drake/eval/ablation.py) and
-`mimictouch pipeline` (demos -> encoders -> library -> closed loop, mimictouch_drake/eval/pipeline.py)."""
+`mimictouch pipeline` (demos -> encoders -> library -> closed loop,
+mimictouch_drake/eval/pipeline.py)."""
 
 from __future__ import annotations
 

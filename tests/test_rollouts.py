@@ -1,4 +1,5 @@
-"""Rollouts: the open-loop baseline, the Wilson interval, parallel = serial, same seed = same result."""
+"""Rollouts: the open-loop baseline, the Wilson interval, parallel = serial, same seed = same
+result."""
 
 from __future__ import annotations
 
@@ -35,8 +36,8 @@ def _trajectory(poses, rate_hz=15.0) -> Trajectory:
 def _descent(n=12, step=0.004) -> list[RigidTransform]:
     """A demo going down and a little sideways, turning a little about z."""
     X0 = RigidTransform(RollPitchYaw(np.pi, 0, 0), [0.5, 0.0, 0.22])
-    return [RigidTransform(RollPitchYaw(np.pi, 0, 0.01 * k), X0.translation() + [0.001 * k, 0, -step * k])
-            for k in range(n)]
+    return [RigidTransform(RollPitchYaw(np.pi, 0, 0.01 * k),
+                           X0.translation() + [0.001 * k, 0, -step * k]) for k in range(n)]
 
 
 def test_wilson_interval_matches_the_textbook_values():

@@ -85,7 +85,8 @@ def RunAblation(scenario: Scenario, *, scenario_name: str, library: str, encoder
                               csv_path=out_dir / f"rollouts_{name.replace('+', '')}.csv",
                               progress=progress)
         summary = evaluation.summary()
-        rows.append(AblationRow(name, *weights, mse=float(mse[name]), successes=summary["successes"],
+        rows.append(AblationRow(name, *weights, mse=float(mse[name]),
+                                successes=summary["successes"],
                                 n=summary["n"], success_rate=summary["success_rate"],
                                 ci_low=summary["ci_low"], ci_high=summary["ci_high"]))
     WriteAtomically(out_dir / "ablation.md",

@@ -49,9 +49,10 @@ class PolicySpec:
 
     kind "knn": `library` (a DemoLibrary file) and `encoders` (a checkpoint directory, or
     "random-<profile>-<seed>" for randomly initialized encoders) and optionally `weights`
-    ((w_T, w_A, w_pose), replacing the library's own: the modality ablation); "openloop": `demo` (a dataset
-    file) and `demo_index` (which trajectory's actions to replay); "scripted": the scripted
-    insertion, which believes the hole is where the scenario's script says.
+    ((w_T, w_A, w_pose), replacing the library's own: the modality ablation); "openloop":
+    `demo` (a dataset file) and `demo_index` (which trajectory's actions to replay);
+    "scripted": the scripted insertion, which believes the hole is where the scenario's script
+    says.
     """
 
     kind: str
@@ -105,7 +106,7 @@ def FailureReason(outcome, *, hole_radius: float, success_depth: float, max_acti
     return "failure"
 
 
-# Per worker process: what the policies' files hold, loaded once.
+# Per process: what the policies' files hold, loaded once (keyed by path and modification time).
 _loaded: dict = {}
 
 
@@ -129,7 +130,7 @@ def MakePolicy(spec: PolicySpec, scenario: Scenario):
     if spec.kind == "openloop":
         from mimictouch_drake.systems.open_loop_policy import OpenLoopPolicy
 
-        key = ("openloop", spec.demo, spec.demo_index)
+        key = ("openloop", spec.demo, os.path.getmtime(spec.demo), spec.demo_index)
         if key not in _loaded:
             from mimictouch_drake.data.dataset import read_dataset
 
@@ -142,7 +143,7 @@ def MakePolicy(spec: PolicySpec, scenario: Scenario):
     from mimictouch_drake.learning.knn import DemoLibrary
     from mimictouch_drake.systems.knn_policy import MakeKnnPolicy
 
-    key = ("knn", spec.library, spec.encoders)
+    key = ("knn", spec.library, os.path.getmtime(spec.library), spec.encoders)
     if key not in _loaded:
         encoders = LoadEncoders(spec.encoders)
         _loaded[key] = (DemoLibrary.load(spec.library, encoders=encoders), encoders)

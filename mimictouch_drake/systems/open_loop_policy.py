@@ -1,4 +1,5 @@
-"""OpenLoopPolicy: replays a recorded demonstration's actions, blind (the paper's Openloop baseline)."""
+"""OpenLoopPolicy: replays a recorded demonstration's actions, blind (the paper's Openloop
+baseline)."""
 
 from __future__ import annotations
 
