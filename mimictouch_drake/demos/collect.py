@@ -115,6 +115,8 @@ def Collect(source: str, scenario: Scenario, *, scenario_name: str, n: int, seed
 # The paper's sets (section 3.2, 4.2): 100 trajectories of mixed quality for representation
 # learning, 20 good ones for the demonstration library, and held-out good ones for testing.
 PAPER_SETS = {"representation": (100, False), "library": (20, True), "test": (10, True)}
+# On Default, seeds 0-29 of this mix gave 18 successes, 5 sub-optimal and 7 failed demos (4
+# careless, 1 quitter, 2 nominal ones whose slide jammed).
 PAPER_MIX = {"failure_share": 0.15, "suboptimal_share": 0.15}
 
 

@@ -23,8 +23,10 @@ class HumanDemoConfig:
     # Start pose randomization around the scenario's start, +/- m per axis and +/- degrees.
     start_translation_range: list[float] = field(default_factory=lambda: [0.03, 0.03, 0.02])
     start_rpy_range_deg: list[float] = field(default_factory=lambda: [3.0, 3.0, 15.0])
-    # Shares of the demos that are suboptimal (wander, slower) and that fail (careless: skip the
-    # sliding; or give up after a short slide). The rest are nominal.
+    # Chances that a demo is sub-optimal (wanders on the way, a little slower; it still succeeds)
+    # or meant to fail (careless: skips the sliding; quitter: gives up after a short slide), drawn
+    # per seed; the rest are nominal. Nominal demos fail too, now and then (2 of 20 on Default in
+    # seeds 0-29: the slide jams), so the failed share comes out a little above failure_share.
     suboptimal_share: float = 0.0
     failure_share: float = 0.0
     # Feed zeros instead of the pad force: the person cannot feel contact.
