@@ -41,8 +41,8 @@ from mimictouch_drake.learning.knn import DemoLibrary
 logging.getLogger("drake").setLevel(logging.ERROR)
 
 
-def _best_ms(f, number: int, repeat: int = 5) -> float:
-    return min(timeit.repeat(f, number=number, repeat=repeat)) / number * 1e3
+def _best_ms(f, number: int, repeat: int = 5, timer=time.perf_counter) -> float:
+    return min(timeit.repeat(f, number=number, repeat=repeat, timer=timer)) / number * 1e3
 
 
 class TrajectoryKeys:
@@ -94,6 +94,10 @@ def query_times(n_traj: int, T: int, dim: int, methods, seed: int = 0, queries: 
                      for o in observations]
         out[f"{method}_median_ms"] = float(np.median(per_query))
         out[f"{method}_p90_ms"] = float(np.percentile(per_query, 90))
+        # The thread's CPU time leaves out the time other processes hold the cores.
+        out[f"{method}_median_cpu_ms"] = float(np.median([
+            _best_ms(lambda o=o: library.query(*o, method=method), number=3, repeat=3,
+                     timer=time.thread_time) for o in observations]))
     return out
 
 
@@ -177,15 +181,16 @@ def main() -> None:
 
     results = {}
     results["paper"] = query_times(20, 75, 2048, ("faiss", "numpy"))
-    print(f"kNN query, {results['paper']['keys']} keys of 2 x 2048 + 6: faiss "
-          f"{results['paper']['faiss_median_ms']:.3f} ms median ({results['paper']['faiss_p90_ms']:.3f}"
-          f" p90), numpy {results['paper']['numpy_median_ms']:.2f} ms (target <= 0.5 ms)", flush=True)
+    paper = results["paper"]
+    print(f"kNN query, {paper['keys']} keys of 2 x 2048 + 6: faiss {paper['faiss_median_ms']:.3f} ms "
+          f"median ({paper['faiss_p90_ms']:.3f} p90; {paper['faiss_median_cpu_ms']:.3f} ms of CPU), "
+          f"numpy {paper['numpy_median_ms']:.2f} ms (target <= 0.5 ms)", flush=True)
     if args.large > 0:
         results["large"] = query_times(max(1, args.large // 100), 100, 2048, ("faiss",))
-        print(f"kNN query, {results['large']['keys']} keys: faiss "
-              f"{results['large']['faiss_median_ms']:.2f} ms median "
-              f"({results['large']['faiss_p90_ms']:.2f} p90; built in "
-              f"{results['large']['build_s']:.0f} s) (target <= 10 ms)", flush=True)
+        large = results["large"]
+        print(f"kNN query, {large['keys']} keys: faiss {large['faiss_median_ms']:.2f} ms median "
+              f"({large['faiss_p90_ms']:.2f} p90; {large['faiss_median_cpu_ms']:.2f} ms of CPU; "
+              f"built in {large['build_s']:.0f} s) (target <= 10 ms)", flush=True)
 
     scenario = LoadScenario(filename=DIAGRAMS_DIR / "insertion.yaml", scenario_name="Default")
     encoders = LoadEncoders(args.encoders)

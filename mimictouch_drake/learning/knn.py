@@ -419,8 +419,8 @@ class DemoLibrary:
                                    for s in range(0, len(self), block)])
         total = np.zeros(len(rows))
         for m, w in self._active():
-            keys = self._keys[m][rows].astype(np.float64)
-            total += w * np.sqrt(np.square(keys - q[m]).sum(axis=1))
+            difference = self._keys[m][rows] - q[m]  # float64, as q is
+            total += w * np.sqrt(np.square(difference).sum(axis=1))
         return total
 
     def neighbours(self, q: dict, k: int | None = None, method: str | None = None):
@@ -448,7 +448,9 @@ class DemoLibrary:
             p = self._projections[m]
             c = q[m] - p.mean
             z = c @ p.basis
-            parts.append(np.concatenate([z, [np.linalg.norm(c - p.basis @ z)]]))
+            # ||c - U z||^2 = ||c||^2 - ||z||^2 for orthonormal U (float64: the cancellation costs
+            # far less than the margin the bounds keep).
+            parts.append(np.append(z, np.sqrt(max(float(c @ c - z @ z), 0.0))))
         return parts
 
     def _faiss_index(self, modality: str):
@@ -463,8 +465,7 @@ class DemoLibrary:
             faiss.omp_set_num_threads(1)
             index = faiss.IndexFlatL2(keys.shape[1])
             index.add(keys)
-            self._indexes[modality] = (index, float(np.einsum("ij,ij->i", keys, keys).max()),
-                                       keys.astype(np.float64))
+            self._indexes[modality] = (index, float(np.einsum("ij,ij->i", keys, keys).max()), keys)
         return self._indexes[modality]
 
     def _rerank(self, q: dict, k: int, rows, lower, kth: float = np.inf, chunk: int = 8):
@@ -501,11 +502,17 @@ class DemoLibrary:
                 # faiss's float32 distances are ||x||^2 + ||q||^2 - 2 x.q: allow for rounding.
                 slack = 1e-5 * (float(part @ part) + max_norm2)
                 bound += w * np.sqrt(max(float(d2[0, -1]) - slack, 0.0))
-            candidates = np.unique(np.concatenate(found))
-            lower = np.zeros(len(candidates))
+            union = np.zeros(N, dtype=bool)
+            for ids in found:
+                union[ids] = True
+            candidates = np.flatnonzero(union)
+            # Their lower bounds in float32, lowered by a margin well above its rounding.
+            lower = np.zeros(len(candidates), np.float32)
             for (_, w), part, (_, _, keys) in zip(active, parts, indexes):
-                lower += w * np.sqrt(np.square(keys[candidates] - part).sum(axis=1))
-            rows, exact = self._rerank(q, k, candidates, lower * (1.0 - 1e-5) - 1e-5, kth)
+                difference = keys[candidates] - part.astype(np.float32)
+                lower += np.float32(w) * np.sqrt(np.einsum("ij,ij->i", difference, difference))
+            lower = lower.astype(np.float64) * (1.0 - 1e-4) - 1e-4
+            rows, exact = self._rerank(q, k, candidates, lower, kth)
             if c >= N or bound * (1.0 - 1e-5) > exact[-1]:
                 return rows, exact
             # The inputs single out different keys: more candidates, with the k-th distance so
