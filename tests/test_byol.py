@@ -169,18 +169,43 @@ def _positive_beats_negative(model: BYOL, images, labels, cfg) -> float:
     return float(wins.sum()) / float(other.sum())
 
 
-STEPS = 45
+STEPS = 80
 BATCH = 16
+PER_PHASE = 8
+
+
+@pytest.fixture(scope="module")
+def simulated_frames(tmp_path_factory):
+    """Tactile frames of two simulated human demos, PER_PHASE of each contact phase (ground truth)."""
+    from mimictouch_drake import DIAGRAMS_DIR
+    from mimictouch_drake.data.dataset import read_dataset
+    from mimictouch_drake.demos.collect import Collect
+    from mimictouch_drake.scenario import LoadScenario
+
+    path = tmp_path_factory.mktemp("demos") / "demos.h5"
+    scenario = LoadScenario(filename=DIAGRAMS_DIR / "insertion.yaml", scenario_name="Default")
+    Collect("human", scenario, scenario_name="Default", n=2, seed=0, out=path, progress=False)
+    trajectories = read_dataset(path, load_raw=False)
+    images = np.concatenate([t.tactile for t in trajectories])
+    phases = np.concatenate([t.phase for t in trajectories])
+    rng = np.random.default_rng(0)
+    pick = np.concatenate([rng.choice(np.flatnonzero(phases == p), PER_PHASE, replace=False)
+                           for p in range(4)])
+    return images[pick], phases[pick].astype(np.int64)
 
 
 @pytest.mark.slow
-def test_training_reduces_loss_and_does_not_collapse():
-    # Stronger (still blur/crop only) augmentations than the defaults make the task non-trivial:
-    # view 1 is always heavily blurred, view 2 never.
+def test_training_reduces_loss_and_beats_a_random_encoder_on_simulated_frames(simulated_frames):
+    # Real simulated GelSight frames of the four contact phases: here a random-init ResNet keeps two
+    # views of one frame closer than frames of other phases only ~57 % of the time (on the synthetic
+    # bands above it already scored ~100 %, so they could not show what training adds). Stronger
+    # (still blur/crop only) augmentations than the defaults: view 1 always heavily blurred, view 2 never.
     cfg = BYOLConfig(image_size=64, projector_hidden_dim=256, predictor_hidden_dim=256,
                      projector_output_dim=64, crop_scale=(0.5, 1.0), blur_sigma=(1.5, 3.0),
                      blur_probability=(1.0, 0.0), seed=0)
-    images, labels = make_tactile_set(n_per_class=16, size=64, seed=0)
+    images, labels = simulated_frames
+    random_scores = [_positive_beats_negative(BYOL(BYOLConfig(**{**cfg.__dict__, "seed": s})),
+                                              images, labels, cfg) for s in (0, 1, 2)]
     model = BYOL(cfg)
     augment = TactileAugment(cfg, seed=5)
     optimizer = model.make_optimizer()
@@ -189,10 +214,7 @@ def test_training_reduces_loss_and_does_not_collapse():
     for _ in range(STEPS):
         batch = images[rng.choice(len(images), size=BATCH, replace=False)]
         losses.append(model.training_step(batch, augment, optimizer))
-    first, last = np.mean(losses[:3]), np.mean(losses[-3:])
-    assert last < 0.75 * first, (first, last)
-    # A collapsed encoder (constant output) gives ties, i.e. 0 here; a working one keeps two views of
-    # one image closer than images of other classes. NOTE: a random-init ResNet already scores ~1.0 on
-    # this synthetic set, so "better than random init" is not asserted (see the module report).
-    after = _positive_beats_negative(model, images, labels, cfg)
-    assert after > 0.95, after
+    first, last = np.mean(losses[:5]), np.mean(losses[-5:])
+    assert last < 0.8 * first, (first, last)
+    trained = _positive_beats_negative(model, images, labels, cfg)
+    assert trained > max(random_scores) + 0.03, (trained, random_scores)
