@@ -109,7 +109,7 @@ def test_numpy_and_faiss_give_identical_neighbours(large, weights, monkeypatch):
     final_at_first = []  # whether the candidates' bound settled each query
     rerank = DemoLibrary._rerank
 
-    def counted(self, q, k, rows, lower, kth=np.inf, chunk=8):
+    def counted(self, q, k, rows, lower, kth=np.inf, chunk=16):
         final_at_first.append(kth == np.inf)
         return rerank(self, q, k, rows, lower, kth, chunk)
 

@@ -468,7 +468,7 @@ class DemoLibrary:
             self._indexes[modality] = (index, float(np.einsum("ij,ij->i", keys, keys).max()), keys)
         return self._indexes[modality]
 
-    def _rerank(self, q: dict, k: int, rows, lower, kth: float = np.inf, chunk: int = 8):
+    def _rerank(self, q: dict, k: int, rows, lower, kth: float = np.inf, chunk: int = 16):
         """The k nearest of `rows` by exact distance, sorted by (distance, index): exact distances
         are taken in the order of the rows' lower bounds `lower` until the next bound exceeds the
         k-th exact distance so far (or the given upper bound `kth` of it)."""
