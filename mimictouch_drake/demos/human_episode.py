@@ -18,7 +18,10 @@ from mimictouch_drake.success import EvaluateInsertion
 
 def _contact_phase(results, peg_geometries, fixture_geometries, X_WF, p_WB, r_hole,
                    v_slide) -> int:
-    """Ground truth: 0 no peg-fixture contact, 1 touching the rim, 2 sliding, 3 inserted."""
+    """Ground truth: 0 no peg-fixture contact, 1 touching the rim, 2 sliding, 3 inserted.
+
+    Sliding is the peg's bottom moving over 2 mm/s while it touches the fixture: a stuck peg (the
+    gel shearing) measured at most 0.6 mm/s, slow demos slide at 4.3-4.9 mm/s, others 10-46 mm/s."""
     p_FB = X_WF.inverse() @ p_WB
     if -p_FB[2] > 0.002 and np.linalg.norm(p_FB[:2]) <= r_hole:
         return 3
@@ -26,7 +29,7 @@ def _contact_phase(results, peg_geometries, fixture_geometries, X_WF, p_WB, r_ho
         s = results.hydroelastic_contact_info(i).contact_surface()
         pair = {s.id_M(), s.id_N()}
         if pair & peg_geometries and pair & fixture_geometries:
-            return 2 if v_slide > 0.005 else 1
+            return 2 if v_slide > 0.002 else 1
     return 0
 
 
