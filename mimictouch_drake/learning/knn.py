@@ -39,7 +39,7 @@ Search
 Two exact methods that give the same neighbours (the same indices in the same order and the same
 distances, bit for bit):
 
-* ``numpy``: the exact distance to every key (float64), then a sort by (distance, index).
+* ``numpy``: the exact distance to every key, then a sort by (distance, index).
 * ``faiss``: each input is projected on the library's leading `search_rank` principal directions U
   (a seeded randomized range finder) plus one coordinate for the norm of what is left,
   ``[U^T (x - mu), ||(I - U U^T)(x - mu)||]``; the distance between two projected keys is never
@@ -411,16 +411,18 @@ class DemoLibrary:
         return {m: q[m] / self.scales[m] for m in MODALITIES}
 
     def distances(self, q: dict, rows=None, block: int = 8192) -> np.ndarray:
-        """Exact weighted distances of the normalized query `q` to the keys `rows` (default all), in
-        float64. Each key's distance depends on that key alone (the same bits whichever rows are
-        asked for), which is what makes the numpy and faiss searches agree exactly."""
+        """Exact weighted distances of the normalized query `q` to the keys `rows` (default all):
+        float32 differences, each key's squared distance summed over its own row by einsum, so a
+        key's distance depends on that key alone (the same bits whichever rows are asked for),
+        which is what makes the numpy and faiss searches agree exactly; the weighted sum in
+        float64."""
         if rows is None:
             return np.concatenate([self.distances(q, np.arange(s, min(s + block, len(self))))
                                    for s in range(0, len(self), block)])
         total = np.zeros(len(rows))
         for m, w in self._active():
-            difference = self._keys[m][rows] - q[m]  # float64, as q is
-            total += w * np.sqrt(np.square(difference).sum(axis=1))
+            difference = self._keys[m][rows] - q[m].astype(np.float32)
+            total += w * np.sqrt(np.einsum("ij,ij->i", difference, difference).astype(np.float64))
         return total
 
     def neighbours(self, q: dict, k: int | None = None, method: str | None = None):
