@@ -118,3 +118,10 @@ def test_train_encoders_command(tmp_path, dataset, monkeypatch, capsys):
     (tmp_path / "checkpoint.pt").write_bytes(b"not a checkpoint")
     assert main(["train-encoders", "--dataset", str(dataset), "--out", str(tmp_path)]) == 1
     assert "not a readable training checkpoint" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
+def test_training_on_cuda(tmp_path, dataset):
+    report = train_encoders(dataset, tmp_path, TINY, epochs=1, device="cuda", progress=False)
+    assert report.epochs == 1 and np.isfinite(report.tactile_loss) and np.isfinite(report.audio_loss)
+    assert Encoders.load(tmp_path).embed_tactile(make_trajectories(n=1)[0].tactile).shape == (12, 512)

@@ -244,7 +244,7 @@ def train_encoders(dataset: Union[str, Path, list], out_dir: Union[str, Path],
         except (RuntimeError, ValueError, KeyError, TypeError) as e:
             raise CheckpointError(f"{checkpoint_path}: does not fit the configuration: {e}") from None
         memory = state["mixup_memory"]
-        audio_aug.mixup.memory = None if memory.numel() == 0 else memory
+        audio_aug.mixup.memory = None if memory.numel() == 0 else memory.to(audio.device)
         resumed_from = int(state["epoch"])
         history, step_losses = list(state["history"]), dict(state["step_losses"])
     WriteAtomically(out / CONFIG_FILE, (json.dumps(_json_ready(config), indent=2) + "\n").encode())
@@ -266,8 +266,11 @@ def train_encoders(dataset: Union[str, Path, list], out_dir: Union[str, Path],
         for index in tqdm(batches, desc=f"epoch {epoch + 1}", unit="batch", leave=False,
                           disable=not progress):
             index = np.sort(index)
-            losses["tactile"].append(tactile.training_step(data.images[index], tactile_aug, tactile_opt))
-            losses["audio"].append(audio.training_step(data.log_mels[index], audio_aug, audio_opt))
+            # On the training device before augmenting: the augmentations run where their input is.
+            images = to_float_images(data.images[index]).to(tactile.device)
+            log_mels = torch.from_numpy(data.log_mels[index]).to(audio.device)
+            losses["tactile"].append(tactile.training_step(images, tactile_aug, tactile_opt))
+            losses["audio"].append(audio.training_step(log_mels, audio_aug, audio_opt))
             trained_samples += len(index)
         train_time += time.perf_counter() - t0
         for name in losses:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgb8U
@@ -38,4 +39,5 @@ class TactileEncoder(LeafSystem):
         if image.width() == 0 or image.height() == 0:
             raise ValueError(f"TactileEncoder: tactile.image is empty ({image.width()} x "
                              f"{image.height()}); connect the station's tactile.image")
-        output.SetFromVector(self._encoders.embed_tactile(image.data[None, :, :, :3])[0])
+        frame = np.array(image.data[:, :, :3])  # a writable copy of the read-only Drake buffer
+        output.SetFromVector(self._encoders.embed_tactile(frame[None])[0])
