@@ -64,7 +64,9 @@ PROFILES = {
         tactile=BYOLConfig(backbone="resnet18", image_size=128, projector_hidden_dim=1024,
                            predictor_hidden_dim=1024),
         audio=BYOLAConfig(feature_dim=512, projector_hidden_dim=1024, predictor_hidden_dim=1024),
-        epochs=3, batch_size=32, samples_per_epoch=3200),
+        # 8,400 sample steps: measured 5 samples/s at 1 thread on a shared, loaded 2-core machine
+        # (~55 % of a core), i.e. about 15 min on an idle one at 1 thread, less at 2.
+        epochs=3, batch_size=32, samples_per_epoch=2800),
     "paper": EncoderProfile(
         name="paper",
         tactile=BYOLConfig(backbone="resnet50", image_size=256),
