@@ -122,6 +122,7 @@ def test_ema_update_is_exact_and_target_gets_no_gradients():
     assert all(p.grad is not None for p in model.online_parameters())
 
 
+@pytest.mark.slow
 def test_loss_falls_on_a_small_generated_set():
     freqs = np.geomspace(150.0, 6000.0, 16)
     x = log_mel_spectrogram(tones(freqs, seed=1), SMALL)
