@@ -43,6 +43,7 @@ def _descent(n=12, step=0.004) -> list[RigidTransform]:
 def test_wilson_interval_matches_the_textbook_values():
     assert WilsonInterval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
     assert WilsonInterval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
+    assert WilsonInterval(0, 6)[0] == 0.0 and WilsonInterval(6, 6)[1] == 1.0  # exactly
     low, high = WilsonInterval(25, 25)
     assert high == pytest.approx(1.0) and low == pytest.approx(0.8668, abs=1e-4)
     with pytest.raises(ValueError, match="successes"):
