@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from mimictouch_drake.learning.byol import BYOL, BYOLConfig, TactileAugment, gaussian_blur
+from mimictouch_drake.learning.byol import (BYOL, BYOLConfig, TactileAugment, gaussian_blur,
+                                            resize_square, to_float_images)
 
 torch.set_num_threads(2)
 
@@ -191,7 +192,11 @@ def simulated_frames(tmp_path_factory):
     rng = np.random.default_rng(0)
     pick = np.concatenate([rng.choice(np.flatnonzero(phases == p), PER_PHASE, replace=False)
                            for p in range(4)])
-    return images[pick], phases[pick].astype(np.int64)
+    # Squared to 80 x 80 once here (as the encoder squares every frame), so that the augmentations
+    # crop and blur small images.
+    small = resize_square(to_float_images(images[pick]), 80)
+    small = (small * 255.0).round().to(torch.uint8).permute(0, 2, 3, 1).numpy()
+    return small, phases[pick].astype(np.int64)
 
 
 @pytest.mark.slow
