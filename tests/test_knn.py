@@ -229,11 +229,20 @@ def test_bad_input_is_named(library, keys):
         DemoLibrary.from_keys(**{**keys, "tactile": keys["tactile"][:5]}, k=1)
 
 
-def test_rotation_vectors_match_scipy():
-    from mimictouch_drake.learning.knn import rotation_vectors
+def test_tilt_vectors_are_the_swing_of_z_and_ignore_the_twist():
+    from mimictouch_drake.learning.knn import tilt_vectors
 
-    r = Rotation.random(500, random_state=1)
-    np.testing.assert_allclose(rotation_vectors(r.as_matrix()), r.as_rotvec(), atol=1e-12)
-    small = Rotation.from_rotvec([[1e-9, 0, 0], [0, 0, 0], [0, 0.5, 0]]).as_matrix()
-    np.testing.assert_allclose(rotation_vectors(small), [[1e-9, 0, 0], [0, 0, 0], [0, 0.5, 0]],
-                               atol=1e-15)
+    rng = np.random.default_rng(1)
+    axis = rng.normal(size=(300, 3))
+    axis[:, 2] = 0.0
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    swing = axis * rng.uniform(0.0, 3.0, size=(300, 1))  # rotations about horizontal axes
+    twist = Rotation.from_rotvec(np.outer(rng.uniform(-np.pi, np.pi, 300), [0, 0, 1]))
+    R = (Rotation.from_rotvec(swing) * twist).as_matrix()  # twist about z first, then the swing
+    np.testing.assert_allclose(tilt_vectors(R), swing, atol=1e-9)
+    # The length is the angle between z and the rotated z, whatever the twist.
+    angle = np.arccos(np.clip(R[:, 2, 2], -1, 1))
+    np.testing.assert_allclose(np.linalg.norm(tilt_vectors(R), axis=1), angle, atol=1e-9)
+    np.testing.assert_allclose(tilt_vectors(twist.as_matrix()), 0.0, atol=1e-12)
+    small = Rotation.from_rotvec([[1e-9, 0, 0], [0, 0, 0]]).as_matrix()
+    np.testing.assert_allclose(tilt_vectors(small), [[1e-9, 0, 0], [0, 0, 0]], atol=1e-15)

@@ -29,7 +29,9 @@ DEMOS, ROLLOUTS, FIRST_SEED = 6, 4, 0
 # (embedding distance robot-human 2.5, human frame to frame 0.03; 0.04 at equal grips), so touch
 # picks no sensible neighbours. At equal grips the neighbours follow the demos' phases (approach,
 # touch, slide along the rim, drop), but the stiff arm tilting and pushing the peg on the rim
-# moves it in the grasp ("peg moved in the grasp" in every kNN rollout).
+# moves it in the grasp ("peg moved in the grasp" in every kNN rollout). With the pose key's twist
+# left out (tilt only): still 0/4 against 0/4, at the human's grip and at the robot's 40 N, every kNN
+# rollout "peg moved in the grasp".
 DIAGNOSIS = ("kNN 0/4 = open loop 0/4: the grips' tactile gap and the peg moving in the robot's "
              "grasp (see the comment above); strict, so that a fix shows as XPASS")
 

@@ -7,13 +7,17 @@ Every aligned demonstration sample gives one key with three inputs (the paper's 
 * ``tactile``: y_T, the tactile encoder's embedding of the sample's tactile frame;
 * ``audio``: y_A, the audio encoder's embedding of the 0.5 s window ending at the sample;
 * ``pose``: the robot state o_EE, as six numbers ``[p_WE / s_p, r / s_r]``: the end-effector
-  translation and the rotation vector (axis times angle) of ``R_ref^T R_WE``, where ``R_ref`` is the
-  library's chordal mean rotation (the rotation nearest the mean of the rotation matrices). Around a
-  mean the rotation vector has no wrap-around (roll-pitch-yaw would: a peg pointing down has roll
-  near pi), and its Euclidean distances are close to the angles between rotations for the tilts an
-  insertion sees. ``s_p`` (m) and ``s_r`` (rad) are the largest pairwise distances of the library's
-  translations and rotation vectors, so that translation and rotation weigh alike inside the pose,
-  as the paper's MSE treats them.
+  translation and the tilt vector r of ``R_ref^T R_WE``, where ``R_ref`` is the library's chordal
+  mean rotation (the rotation nearest the mean of the rotation matrices): the rotation vector (axis
+  times angle) of the shortest rotation taking ``R_ref``'s z axis to E's z axis, the peg's axis.
+  The twist about the peg's axis is left out: the peg is a cylinder, so its yaw does not change the
+  insertion, yet human demonstrations vary it by +/-15 degrees, and with it in the key it chose the
+  neighbours (on Shift, a pose key with the full rotation succeeded in 1/4 rollouts, one with the
+  translation alone in 3/4).
+  Around the mean the vector has no wrap-around (roll-pitch-yaw would: a peg pointing down has roll
+  near pi), and its length is the tilt angle. ``s_p`` (m) and ``s_r`` (rad) are the largest
+  pairwise distances of the library's translations and tilt vectors, so that translation and tilt
+  weigh alike inside the pose, as the paper's MSE treats them.
 
 with the sample's 6D action, its trajectory id and its serial number.
 
@@ -80,7 +84,7 @@ from mimictouch_drake.learning.action_mse import ACTION_SIZE, action_range, norm
 MODALITIES = ("tactile", "audio", "pose")
 POSE_SIZE = 6
 FORMAT = "mimictouch_drake.demo_library"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: the pose key's rotation is the tilt (no twist)
 DEFAULT_K_CHOICES = (1, 2, 3, 5, 8, 13, 20)
 SEARCH_METHODS = ("auto", "numpy", "faiss")
 _NUMPY_UP_TO = 256  # `auto` searches libraries of up to this many keys with numpy
@@ -148,45 +152,22 @@ def _poses(X_WE, what: str) -> np.ndarray:
     return X
 
 
-def rotation_vectors(R) -> np.ndarray:
-    """(N, 3) axis-times-angle vectors (angle in [0, pi]) of (N, 3, 3) rotation matrices, through
-    the unit quaternion (Shepperd's method, taking the largest of its four components first)."""
-    R = np.asarray(R, dtype=np.float64)
-    t = np.trace(R, axis1=1, axis2=2)
-    diag = np.stack([R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]], axis=1)
-    q = np.empty((len(R), 4))  # w, x, y, z
-    case = np.argmax(np.concatenate([t[:, None], diag], axis=1), axis=1)
-    for c in range(4):
-        rows = case == c
-        if not rows.any():
-            continue
-        r = R[rows]
-        if c == 0:
-            s = 2.0 * np.sqrt(1.0 + t[rows])
-            q[rows] = np.stack([s / 4, (r[:, 2, 1] - r[:, 1, 2]) / s, (r[:, 0, 2] - r[:, 2, 0]) / s,
-                                (r[:, 1, 0] - r[:, 0, 1]) / s], axis=1)
-        else:
-            i, j, k = c - 1, c % 3, (c + 1) % 3
-            s = 2.0 * np.sqrt(1.0 + r[:, i, i] - r[:, j, j] - r[:, k, k])
-            qq = np.empty((rows.sum(), 4))
-            qq[:, 0] = (r[:, k, j] - r[:, j, k]) / s
-            qq[:, 1 + i] = s / 4
-            qq[:, 1 + j] = (r[:, j, i] + r[:, i, j]) / s
-            qq[:, 1 + k] = (r[:, k, i] + r[:, i, k]) / s
-            q[rows] = qq
-    q[q[:, 0] < 0] *= -1.0  # the angle in [0, pi]
-    v = np.linalg.norm(q[:, 1:], axis=1)
-    angle = 2.0 * np.arctan2(v, q[:, 0])
-    # angle / sin(angle / 2), which tends to 2 as the angle goes to 0.
-    scale = np.where(v > 1e-12, angle / np.where(v > 1e-12, v, 1.0), 2.0)
-    return q[:, 1:] * scale[:, None]
+def tilt_vectors(R) -> np.ndarray:
+    """(N, 3) rotation vectors of the shortest rotations taking z to the z axes of the (N, 3, 3)
+    rotation matrices R (their twist about z left out); the angle is in [0, pi)."""
+    z = np.asarray(R, dtype=np.float64)[:, :, 2]
+    axis = np.stack([-z[:, 1], z[:, 0], np.zeros(len(z))], axis=1)  # e_z x z: length sin(angle)
+    sin = np.linalg.norm(axis, axis=1)
+    angle = np.arctan2(sin, z[:, 2])
+    scale = np.where(sin > 1e-12, angle / np.where(sin > 1e-12, sin, 1.0), 1.0)
+    return axis * scale[:, None]
 
 
 def pose_features(X_WE, R_ref) -> np.ndarray:
-    """(N, 6): [p_WE, rotation vector of R_ref^T R_WE] (before the scaling by s_p and s_r)."""
+    """(N, 6): [p_WE, tilt vector of R_ref^T R_WE] (before the scaling by s_p and s_r)."""
     X = _poses(X_WE, "X_WE")
     R = np.asarray(R_ref, dtype=np.float64).T @ X[:, :3, :3]
-    return np.concatenate([X[:, :3, 3], rotation_vectors(R)], axis=1)
+    return np.concatenate([X[:, :3, 3], tilt_vectors(R)], axis=1)
 
 
 def _weights_vector(weights) -> np.ndarray:
