@@ -243,18 +243,25 @@ class BootstrapNetworks(nn.Module):
     projector, the symmetric loss and the EMA update. `BYOL` (images) and `byol_a.BYOLA` (audio) are
     this with their own encoder and input preparation (`_prepare`)."""
 
-    def __init__(self, encoder: nn.Module, *, feature_dim: int, projector_hidden_dim: int,
-                 projector_output_dim: int, predictor_hidden_dim: int, tau: float, lr: float,
-                 weight_decay: float) -> None:
+    def __init__(self, config, build_encoder) -> None:
+        """`config` has seed, device, feature_dim, projector_hidden_dim, projector_output_dim,
+        predictor_hidden_dim, tau, lr and weight_decay; `build_encoder(config)` makes the encoder.
+        The weights' initialization depends on `config.seed` only."""
         super().__init__()
-        self.tau, self.lr, self.weight_decay = tau, lr, weight_decay
-        self.online_encoder = encoder
-        self.online_projector = _mlp(feature_dim, projector_hidden_dim, projector_output_dim)
-        self.predictor = _mlp(projector_output_dim, predictor_hidden_dim, projector_output_dim)
+        cfg = config
+        self.config = cfg
+        self.tau, self.lr, self.weight_decay = cfg.tau, cfg.lr, cfg.weight_decay
+        torch.manual_seed(cfg.seed)
+        self.online_encoder = build_encoder(cfg)
+        self.online_projector = _mlp(cfg.feature_dim, cfg.projector_hidden_dim,
+                                     cfg.projector_output_dim)
+        self.predictor = _mlp(cfg.projector_output_dim, cfg.predictor_hidden_dim,
+                              cfg.projector_output_dim)
         self.target_encoder = copy.deepcopy(self.online_encoder)
         self.target_projector = copy.deepcopy(self.online_projector)
         for p in self.target_parameters():
             p.requires_grad_(False)
+        self.to(resolve_device(cfg.device))
 
     @property
     def device(self) -> torch.device:
@@ -329,15 +336,7 @@ class BYOL(BootstrapNetworks):
     """BYOL on tactile images: a torchvision ResNet encoder (see `BootstrapNetworks`)."""
 
     def __init__(self, config: Optional[BYOLConfig] = None) -> None:
-        cfg = config if config is not None else BYOLConfig()
-        torch.manual_seed(cfg.seed)  # explicit: weight init depends on cfg.seed only
-        super().__init__(build_backbone(cfg), feature_dim=cfg.feature_dim,
-                         projector_hidden_dim=cfg.projector_hidden_dim,
-                         projector_output_dim=cfg.projector_output_dim,
-                         predictor_hidden_dim=cfg.predictor_hidden_dim, tau=cfg.tau, lr=cfg.lr,
-                         weight_decay=cfg.weight_decay)
-        self.config = cfg
-        self.to(resolve_device(cfg.device))
+        super().__init__(config if config is not None else BYOLConfig(), build_backbone)
 
     def _prepare(self, images: ImageInput) -> torch.Tensor:
         x = to_float_images(images).to(self.device)

@@ -32,7 +32,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from mimictouch_drake.learning.byol import BootstrapNetworks, resolve_device
+from mimictouch_drake.learning.byol import BootstrapNetworks
 
 SpectrogramInput = Union[np.ndarray, torch.Tensor]
 
@@ -275,15 +275,7 @@ class BYOLA(BootstrapNetworks):
     (N, F, T) or (N, 1, F, T)."""
 
     def __init__(self, config: Optional[BYOLAConfig] = None) -> None:
-        cfg = config if config is not None else BYOLAConfig()
-        torch.manual_seed(cfg.seed)  # explicit: weight init depends on cfg.seed only
-        super().__init__(build_audio_encoder(cfg), feature_dim=cfg.feature_dim,
-                         projector_hidden_dim=cfg.projector_hidden_dim,
-                         projector_output_dim=cfg.projector_output_dim,
-                         predictor_hidden_dim=cfg.predictor_hidden_dim, tau=cfg.tau, lr=cfg.lr,
-                         weight_decay=cfg.weight_decay)
-        self.config = cfg
-        self.to(resolve_device(cfg.device))
+        super().__init__(config if config is not None else BYOLAConfig(), build_audio_encoder)
 
     def _prepare(self, x: SpectrogramInput) -> torch.Tensor:
         return _as_spectrograms(x).to(self.device)
