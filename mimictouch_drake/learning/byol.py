@@ -24,6 +24,7 @@ torch / torchvision only; no Drake imports.
 
 from __future__ import annotations
 
+import abc
 import copy
 import math
 from dataclasses import dataclass
@@ -238,7 +239,7 @@ def byol_regression_loss(prediction: torch.Tensor, target: torch.Tensor) -> torc
     return 2.0 - 2.0 * (p * z).sum(dim=-1)
 
 
-class BootstrapNetworks(nn.Module):
+class BootstrapNetworks(nn.Module, abc.ABC):
     """BYOL's learner around any encoder: online encoder + projector + predictor, EMA target encoder +
     projector, the symmetric loss and the EMA update. `BYOL` (images) and `byol_a.BYOLA` (audio) are
     this with their own encoder and input preparation (`_prepare`)."""
@@ -290,9 +291,9 @@ class BootstrapNetworks(nn.Module):
             for b_o, b_t in zip(online.buffers(), target.buffers()):
                 b_t.copy_(b_o)
 
+    @abc.abstractmethod
     def _prepare(self, x) -> torch.Tensor:
-        """Raw input -> encoder input tensor on this module's device (subclasses define it)."""
-        raise NotImplementedError
+        """Raw input -> encoder input tensor on this module's device (each learner's own)."""
 
     def loss(self, view1, view2) -> torch.Tensor:
         """Symmetric BYOL loss: mean over the batch of (2 - 2 cos) for v1->v2 plus v2->v1.
