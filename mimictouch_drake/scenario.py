@@ -108,14 +108,23 @@ class RobotConfig:
     # Joint configuration the start-pose IK starts from and is pulled towards, rad.
     nominal_q: list[float] = field(
         default_factory=lambda: [0.0, 0.1, 0.0, -2.3, 0.0, 2.4, 0.785])
-    # Joint stiffness of the position driver, N m/rad (libfranka's default joint impedance).
+    # Joint stiffness of the position driver, N m/rad: a compliant joint impedance (the Panda takes
+    # user stiffnesses), about 300-440 N/m at the peg's bottom near the hole, like the simulated
+    # human hand's 400 N/m. Demonstrated actions then press about as hard on the robot as they did
+    # in the hand; with libfranka's default [3000, 3000, 3000, 2500, 2500, 2000, 2000] (about
+    # 6,000 N/m) a few millimetres of lead press tens of newtons, and on Shift the rim's friction
+    # held the peg's bottom while the arm slid on and turned the peg in the grasp (kNN 0/8).
     kp: list[float] = field(
-        default_factory=lambda: [3000.0, 3000.0, 3000.0, 2500.0, 2500.0, 2000.0, 2000.0])
+        default_factory=lambda: [200.0, 200.0, 200.0, 200.0, 60.0, 40.0, 15.0])
     # Joint damping of the position driver, N m s/rad.
     kd: list[float] = field(
-        default_factory=lambda: [120.0, 120.0, 120.0, 100.0, 60.0, 50.0, 40.0])
-    # Grasp force the gripper squeezes the peg with, N (Franka hand: 70 N continuous).
-    gripper_force: float = 40.0
+        default_factory=lambda: [20.0, 20.0, 20.0, 20.0, 5.0, 3.0, 1.0])
+    # Grasp force the gripper squeezes the peg with, N (Franka hand: up to 70 N continuous). Near the
+    # human's precision grip (10 N), so that the grasp prints on the gel much as the human's grip
+    # did (at 40 N the print alone set robot frames 2.5 apart from the human's in embedding space,
+    # the human's own frames 0.03, and kNN on Shift scored 0/8), yet firm enough that contact on
+    # the rim does not turn the peg in the grasp (at 10 N it did in 6 of 8 Shift rollouts).
+    gripper_force: float = 20.0
     # Period of joint position commands (differential IK and driver interpolation), s.
     command_period: float = 0.005
 
@@ -143,7 +152,7 @@ class ControllerConfig:
     workspace_lower: list[float] = field(default_factory=lambda: [0.25, -0.35, 0.03])
     workspace_upper: list[float] = field(default_factory=lambda: [0.80, 0.35, 0.50])
     # How far the desired end-effector pose may lead the measured one, m and degrees; this bounds
-    # the force the stiff arm presses with when it is blocked.
+    # the force the arm presses with when it is blocked (about 3 N at the default joint impedance).
     max_lead: float = 0.008
     max_lead_angle_deg: float = 8.0
     # End-effector speed limits of differential IK, m/s and rad/s.

@@ -35,13 +35,15 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
 
 from mimictouch_drake import MODELS_DIR
-from mimictouch_drake.panda import (ARM_JOINTS, FINGER_BODIES, HAND_BODY, TACTILE_PAD_FRAME, X_EP, X_HE,
+from mimictouch_drake.panda import (ARM_JOINTS, EE_FRAME, FINGER_BODIES, HAND_BODY, TACTILE_PAD_FRAME,
+                                    X_EP, X_HE,
                                     AddPanda, GraspFingerPosition, MakeArmControlPlant,
                                     SolveArmConfiguration)
 from mimictouch_drake.scenario import FIXTURES, Scenario
 from mimictouch_drake.systems.contact_microphone import ContactMicrophone
 from mimictouch_drake.systems.end_effector_pose import EndEffectorPose
 from mimictouch_drake.systems.gripper_driver import GripperDriver
+from mimictouch_drake.systems.payload_gravity_compensation import PayloadGravityCompensation
 from mimictouch_drake.systems.tactile_sensor import TactileSensor
 
 PEG_SDF = {"cylinder": MODELS_DIR / "pegs" / "peg.sdf",
@@ -152,7 +154,8 @@ def MakeStation(scenario: Scenario, *, meshcat=None, sensors: bool = True,
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("fixture", fixture),
                      FixturePose(scenario))
     (peg,) = parser.AddModels(str(PEG_SDF[scenario.peg]))
-    # Franka's controller compensates the gravity of its own links and hand, not of the payload.
+    # Franka's controller compensates the gravity of its own links and hand (and of a configured
+    # load: the payload compensation below).
     gravity = plant.mutable_gravity_field()
     gravity.set_enabled(arm, False)
     gravity.set_enabled(hand, False)
@@ -178,6 +181,16 @@ def MakeStation(scenario: Scenario, *, meshcat=None, sensors: bool = True,
         StateInterpolatorWithDiscreteDerivative(7, robot.command_period,
                                                 suppress_initial_transient=True))
     builder.Connect(interpolator.get_output_port(), plant.get_desired_state_input_port(arm))
+
+    # The peg's weight, as Franka's controller carries a configured load.
+    peg_body = plant.GetBodyByName("peg", peg)
+    control_plant = MakeArmControlPlant(model=robot.model)
+    payload = builder.AddNamedSystem("payload_compensation", PayloadGravityCompensation(
+        control_plant=control_plant, frame_E=control_plant.GetFrameByName(EE_FRAME),
+        mass=peg_body.default_mass(), p_EP=X_EP @ peg_body.default_com(),
+        period=robot.command_period))
+    builder.Connect(plant.get_state_output_port(arm), payload.get_input_port())
+    builder.Connect(payload.get_output_port(), plant.get_actuation_input_port(arm))
 
     gripper = builder.AddNamedSystem("gripper_driver", GripperDriver())
     builder.Connect(plant.get_state_output_port(hand), gripper.GetInputPort("state"))

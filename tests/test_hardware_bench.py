@@ -43,10 +43,12 @@ def test_scripted_insertion_through_the_bench_matches_the_direct_simulation(scen
     assert direct.outcome().success
     outcome = bench.outcome()
     assert outcome.success, outcome
-    assert outcome.peg_depth_m == pytest.approx(direct.outcome().peg_depth_m, abs=5e-4)
-    # The same joint trajectory, up to the latency of the LCM hops (a few ms at 0.15 m/s).
+    # The same joint trajectory, up to the latency of the LCM hops (a few ms at 0.15 m/s). The
+    # compliant arm ends pressed into the hole wherever friction stopped it, which a few ms of
+    # timing moves by millimetres (measured: 1.6 mm of depth, 3.2 mrad).
+    assert outcome.peg_depth_m == pytest.approx(direct.outcome().peg_depth_m, abs=3e-3)
     assert np.max(np.abs(q_bench - q_direct)) < 0.01
-    np.testing.assert_allclose(q_bench[-1], q_direct[-1], atol=1e-3)
+    np.testing.assert_allclose(q_bench[-1], q_direct[-1], atol=6e-3)
     # Commands arrived fresh: none expired, every 2.5 ms driver tick applied one.
     driver = bench.sim_driver.GetSubsystemByName("sim_panda_driver")
     applied, expired = driver.GetOutputPort("counts").Eval(driver.GetMyContextFromRoot(bench.context))

@@ -196,12 +196,12 @@ def test_station_starts_at_the_start_pose_and_holds_it():
     assert 0.0175 < gripper[0] < 0.0175 + 0.004 + 0.001
 
     station.GetInputPort("panda.position").FixValue(context, q0)
-    station.GetInputPort("gripper.command").FixValue(context, [0.0, 40.0])
+    station.GetInputPort("gripper.command").FixValue(context, [0.0, scenario.robot.gripper_force])
     simulator.AdvanceTo(0.3)
     X1 = station.GetOutputPort("ee.X_WE").Eval(context)
     assert np.linalg.norm(X1.translation() - X0.translation()) < 1e-3
     state = station.GetOutputPort("panda.state_estimated").Eval(context)
-    np.testing.assert_allclose(state[:7], q0, atol=2e-3)
+    np.testing.assert_allclose(state[:7], q0, atol=2e-3)  # the peg's weight is compensated
     # Holding a fixed command, the arm comes to rest (no chatter of the driver).
     assert np.linalg.norm(state[7:]) < 1e-2, f"joint velocities {state[7:]}"
 
@@ -220,7 +220,7 @@ def test_peg_fixture_contact_is_hydroelastic(scenario_file, name):
     start = p_W + [0.0, 0.0, PegBottomOffset(base.peg) + 0.003]
     scenario = _scenario_at(name, scenario_file, start)
     loop = Loop(scenario, FixedActions(actions=[[0, 0, -0.003, 0, 0, 0]] * 4))
-    loop.simulator.AdvanceTo(0.4)
+    loop.simulator.AdvanceTo(0.8)  # the compliant arm settles in about 0.3 s after the last step
 
     results = loop.contact_results()
     fixture_model = loop.plant.GetBodyByName("fixture").model_instance()
@@ -246,8 +246,9 @@ def test_peg_fixture_contact_is_hydroelastic(scenario_file, name):
             peg_pad_surfaces.add(loop.body_of_geometry(other_id).name())
     assert peg_fixture_surfaces >= 1, f"{name}: no hydroelastic contact between peg and fixture"
     assert peg_pad_surfaces == {"panda_leftfinger", "panda_rightfinger"}
-    # The fixture pushes the peg back out, along its surface normal (the hole frame's +z).
-    assert fixture_force_on_peg @ X_WF.rotation().matrix()[:, 2] > 2.0
+    # The fixture pushes the peg back out, along its surface normal (the hole frame's +z), with
+    # about the compliant arm's stiffness times the push (a few newtons).
+    assert fixture_force_on_peg @ X_WF.rotation().matrix()[:, 2] > 1.0
 
     peg_bodies = {int(i) for i in loop.plant.GetBodyIndices(loop.peg)}
     for i in range(results.num_point_pair_contacts()):
@@ -288,27 +289,30 @@ def test_peg_stays_in_grasp_during_free_motion():
     assert loop.simulator.get_context().get_time() >= 2.0
     assert worst_translation < 1e-3
     assert np.degrees(worst_angle) < 1.0
-    assert lowest > start[2] - 5e-3  # the circle goes up from the start, away from the fixture
+    # The circle goes up from the start, away from the fixture; at 15 cm/s the compliant arm lags
+    # and sags below the circle's bottom by several millimetres.
+    assert lowest > start[2] - 0.01
 
-    # Each pad squeezes the peg with about the commanded force (40 N) along the finger axis.
+    # Each pad squeezes the peg with about the commanded force along the finger axis.
     results = loop.contact_results()
     for i in range(2):
         F = results.hydroelastic_contact_info(i).F_Ac_W().translational()
-        assert np.linalg.norm(F) == pytest.approx(40.0, rel=0.1)
+        assert np.linalg.norm(F) == pytest.approx(LoadScenario().robot.gripper_force, rel=0.1)
 
 
 def _push_onto_block(gripper_force: float):
     """E pointing down over the hole block's top, 42 mm from the hole diagonally (the peg's
     bottom face lies wholly on the flat top); the peg's bottom 3 mm above it, then 9 steps of
-    1 mm down: a push of 6 mm past touching. Returns the worst slip in the grasp (m): the motion
+    3 mm down with a lead limit of 3 cm: a push of 24 mm past touching, about 10 N on the
+    compliant arm. Returns the worst slip in the grasp (m): the motion
     of the peg's material between the pads relative to E. (The peg's origin, 30 mm lower, also
     swings when the peg pivots about the grasp axis; that is not slip through the pads.)"""
     hole = np.array([0.58, 0.03, 0.05])
     start = np.array([0.55, 0.0, hole[2] + PegBottomOffset("cylinder") + 0.003])
     extra = (f"fixture: {{translation: [{hole[0]}, {hole[1]}, {hole[2]}]}}\n"
-             f"robot: {{gripper_force: {gripper_force}}}")
+             f"robot: {{gripper_force: {gripper_force}}}\ncontroller: {{max_lead: 0.03}}")
     loop = Loop(_scenario_at(None, None, start, extra),
-                FixedActions(actions=[[0, 0, -0.001, 0, 0, 0]] * 9))
+                FixedActions(actions=[[0, 0, -0.003, 0, 0, 0]] * 9))
     X_EP0 = loop.X_EP()
     worst, touched = 0.0, False
     for k in range(1, 23):
@@ -324,7 +328,7 @@ def test_weak_grasp_slips_when_pushed_and_default_grasp_holds():
     weak = _push_onto_block(1.0)
     default = _push_onto_block(LoadScenario().robot.gripper_force)
     assert weak > 5e-3, f"1 N grasp: the peg moved only {weak * 1e3:.2f} mm in the grasp"
-    assert default < 2e-3, f"40 N grasp: the peg moved {default * 1e3:.2f} mm in the grasp"
+    assert default < 2e-3, f"default grasp: the peg moved {default * 1e3:.2f} mm in the grasp"
 
 
 def test_free_space_actions_are_applied_in_full():

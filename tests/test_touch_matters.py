@@ -5,8 +5,10 @@ The demonstrations are collected in the nominal setup (the hole where `Default` 
 paper collects its demonstrations and its open-loop baseline's trajectories; the robot is then
 evaluated with the hole shifted 8 mm and its start pose randomized. Replaying a demo cannot
 find the shifted hole; the kNN policy reacts to what the pad and the microphone sense (touching
-the rim, sliding along it, the drop). The robot grips with the human's grip force, so that the
-grasp itself leaves the same print on the gel in both embodiments.
+the rim, sliding along it, the drop). The robot's defaults make the transfer possible: a grip
+near the human's (so the grasp prints on the gel much as the human's did) and a compliant joint
+impedance near the simulated hand's (so demonstrated motions press on the rim about as lightly as
+the human did, and the peg slides along it instead of turning in the grasp).
 """
 
 from __future__ import annotations
@@ -15,7 +17,6 @@ import pytest
 
 from mimictouch_drake.data.dataset import read_dataset
 from mimictouch_drake.demos.collect import Collect
-from mimictouch_drake.demos.human import HumanDemoConfig
 from mimictouch_drake.eval.rollouts import Evaluate, PolicySpec
 from mimictouch_drake.learning.encoders import Encoders
 from mimictouch_drake.learning.knn import DemoLibrary
@@ -23,21 +24,14 @@ from mimictouch_drake.scenario import LoadScenario
 
 DEMOS, ROLLOUTS, FIRST_SEED = 6, 4, 0
 
-# Measured (random cpu encoders, 6-18 Default demos, Shift seeds 0-3): kNN 0/4 and open-loop 0/4
-# with the robot's 40 N grip, with the human's 10 N and with both at 20 N. With 40 N against the
-# human's 10 N the grasp alone prints a wide band on the gel that the human's grip never does
-# (embedding distance robot-human 2.5, human frame to frame 0.03; 0.04 at equal grips), so touch
-# picks no sensible neighbours. At equal grips the neighbours follow the demos' phases (approach,
-# touch, slide along the rim, drop), but the stiff arm tilting and pushing the peg on the rim
-# moves it in the grasp ("peg moved in the grasp" in every kNN rollout). With the pose key's twist
-# left out (tilt only): still 0/4 against 0/4, at the human's grip and at the robot's 40 N, every kNN
-# rollout "peg moved in the grasp".
-DIAGNOSIS = ("kNN 0/4 = open loop 0/4: the grips' tactile gap and the peg moving in the robot's "
-             "grasp (see the comment above); strict, so that a fix shows as XPASS")
+# Measured (random cpu encoders, 6 Default demos, Shift seeds 0-7): kNN 4/8 (seeds 0-3: 3/4),
+# open loop 0/8. The kNN failures: the peg enters the hole but jams tilted ("not deep enough").
+# Before the robot's defaults changed (40 N grip, libfranka's stiff default joint impedance) both
+# made 0/8: the grasp's print set the robot's frames apart from the human's, and the stiff arm
+# pressed the peg onto the rim so hard that friction held its bottom while the arm slid on.
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=DIAGNOSIS)
 def test_knn_from_human_demos_beats_open_loop_replay_on_shift(tmp_path, scenario_file):
     nominal = LoadScenario(filename=scenario_file, scenario_name="Default")
     demos = tmp_path / "demos.h5"
@@ -49,9 +43,7 @@ def test_knn_from_human_demos_beats_open_loop_replay_on_shift(tmp_path, scenario
     library = tmp_path / "library.npz"
     DemoLibrary.build(good, encoders).save(library)
 
-    grip = HumanDemoConfig().grip_force
-    shift = LoadScenario(filename=scenario_file, scenario_name="Shift",
-                         scenario_text=f"{{robot: {{gripper_force: {grip}}}}}")
+    shift = LoadScenario(filename=scenario_file, scenario_name="Shift")
     knn = Evaluate(shift, PolicySpec("knn", library=str(library), encoders=encoders.identity),
                    n=ROLLOUTS, seed=FIRST_SEED, processes=2, progress=False)
     replay = Evaluate(shift, PolicySpec("openloop", demo=str(demos), demo_index=0),

@@ -21,10 +21,12 @@ class FeltJam:
     """Touch through the arm: while descending, a contact force above `jam_force` (N) before the
     peg is in tells the operator the peg sits on the rim; they lift `lift` m and move their guess
     of the hole `search_step` m the way the rim pushes the peg sideways (the edge of the hole
-    pushes towards its centre), then descend again."""
+    pushes towards its centre), then descend again. On the compliant arm a jam presses only a few
+    newtons (about 400 N/m times the pose target's lead, at most 8 mm), so the force felt is
+    small, and the lift must take back most of the lead to raise the peg at all."""
 
-    jam_force: float = 6.0
-    lift: float = 0.0015
+    jam_force: float = 2.0
+    lift: float = 0.006
     search_step: float = 0.002
 
 
