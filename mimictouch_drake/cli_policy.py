@@ -33,18 +33,6 @@ def _weights(text: str) -> list[float]:
     return values
 
 
-def _good(path: str):
-    """(dataset indices, trajectories) of the successful trajectories in the dataset at `path`."""
-    from mimictouch_drake.data.dataset import read_dataset
-
-    trajectories = read_dataset(path, load_raw=False)
-    good = [(i, t) for i, t in enumerate(trajectories) if t.outcome == "success"]
-    if not good:
-        raise ValueError(f"{path}: none of its {len(trajectories)} trajectories has outcome "
-                         "'success'")
-    return [i for i, _ in good], [t for _, t in good], len(trajectories)
-
-
 def _encoders(spec: str):
     from mimictouch_drake.eval.rollouts import LoadEncoders
 
@@ -52,9 +40,10 @@ def _encoders(spec: str):
 
 
 def _build_library(args) -> int:
+    from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.learning.knn import DemoLibrary
 
-    ids, trajectories, total = _good(args.dataset)
+    ids, trajectories, total = read_successful(args.dataset)
     encoders = _encoders(args.encoders)
     library = DemoLibrary.build(trajectories, encoders, k=args.k, weights=args.weights,
                                 trajectory_ids=ids, progress=True, search=args.search)
@@ -74,6 +63,7 @@ def _build_library(args) -> int:
 
 
 def _offline_eval(args) -> int:
+    from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.eval.offline import ABLATION_WEIGHTS, OfflineNoise, offline_mse
     from mimictouch_drake.learning.knn import DemoLibrary
 
@@ -85,7 +75,7 @@ def _offline_eval(args) -> int:
                              "give their checkpoint directory with --encoders")
         spec = library.encoders_identity
     encoders = _encoders(spec)
-    _, trajectories, total = _good(args.test)
+    _, trajectories, total = read_successful(args.test)
     weights = {"library": library.weights}
     if args.ablation:
         weights.update(ABLATION_WEIGHTS)

@@ -7,7 +7,8 @@ import pytest
 from mimictouch_drake.data import dataset_writing
 from mimictouch_drake.data import schema as ds
 from mimictouch_drake.data.dataset import (DatasetError, Trajectory, append_trajectories,
-                                           dataset_info, read_dataset, write_dataset)
+                                           dataset_info, read_dataset, read_successful,
+                                           write_dataset)
 from mimictouch_drake.data.raw_streams import RawStreams
 from mimictouch_drake.demos.alignment import make_trajectory
 
@@ -220,6 +221,18 @@ def test_info_counts(tmp_path):
                     "audio_window_samples": 22050, "audio_rate_hz": 44100.0,
                     "by_source": {"human": 2, "spacemouse": 1},
                     "by_outcome": {"success": 2, "suboptimal": 1}}
+
+
+def test_read_successful_keeps_the_successes_with_their_indices(tmp_path):
+    path = write_dataset(tmp_path / "d.h5", [make_traj(0, outcome="failure"), make_traj(1),
+                                             make_traj(2, outcome="suboptimal"), make_traj(3)])
+    indices, good, total = read_successful(path)
+    assert indices == [1, 3] and total == 4
+    assert [t.seed for t in good] == [make_traj(1).seed, make_traj(3).seed]
+    assert all(t.outcome == "success" and t.raw is None for t in good)
+    failed = write_dataset(tmp_path / "f.h5", [make_traj(0, outcome="failure")])
+    with pytest.raises(ValueError, match="f.h5: none of its 1 trajectories"):
+        read_successful(failed)
 
 
 def test_append_keeps_the_old_ones(tmp_path):

@@ -1,7 +1,8 @@
 """The demonstration dataset: aligned 15 Hz trajectories in one HDF5 file (schema version 2).
 
 The names other code uses, in one place: `Trajectory` (data/trajectory.py), `write_dataset` and
-`append_trajectories` (data/dataset_writing.py), `read_dataset` (data/dataset_reading.py),
+`append_trajectories` (data/dataset_writing.py), `read_dataset` and `read_successful`
+(data/dataset_reading.py),
 `dataset_info` (data/dataset_info.py), `DatasetError` and the schema's vocabularies (data/schema.py,
 whose docstring documents every group, dataset and attribute of the file).
 
@@ -12,10 +13,10 @@ at the same `X_EP` in both hands (`mimictouch_drake.panda.X_EP`); see `demos/hum
 """
 
 from mimictouch_drake.data.dataset_info import dataset_info
-from mimictouch_drake.data.dataset_reading import read_dataset
+from mimictouch_drake.data.dataset_reading import read_dataset, read_successful
 from mimictouch_drake.data.dataset_writing import append_trajectories, write_dataset
 from mimictouch_drake.data.schema import OUTCOMES, PHASES, SOURCES, DatasetError
 from mimictouch_drake.data.trajectory import Trajectory
 
 __all__ = ["OUTCOMES", "PHASES", "SOURCES", "DatasetError", "Trajectory", "append_trajectories",
-           "dataset_info", "read_dataset", "write_dataset"]
+           "dataset_info", "read_dataset", "read_successful", "write_dataset"]

@@ -94,3 +94,15 @@ def read_dataset(path: str | Path, *, load_raw: bool = True) -> list[Trajectory]
         version = file_version(f)
         return [_read_trajectory(group[name], f"{path}: trajectory {name}", load_raw, version)
                 for name in sorted(group.keys())]
+
+
+def read_successful(path: str | Path) -> tuple[list[int], list[Trajectory], int]:
+    """(dataset indices, trajectories, number of trajectories in the file) of the trajectories
+    whose outcome is "success", without raw streams: what a kNN library is built from and what
+    offline MSE is measured on. A ValueError names the file when none succeeded."""
+    trajectories = read_dataset(path, load_raw=False)
+    good = [(i, t) for i, t in enumerate(trajectories) if t.outcome == "success"]
+    if not good:
+        raise ValueError(f"{path}: none of its {len(trajectories)} trajectories has outcome "
+                         "'success'")
+    return [i for i, _ in good], [t for _, t in good], len(trajectories)

@@ -61,7 +61,7 @@ def RunAblation(scenario: Scenario, *, scenario_name: str, library: str, encoder
                 settings=tuple(ABLATION_WEIGHTS), progress: bool = True) -> list[AblationRow]:
     """Each setting's MSE and rollouts; writes `ablation.md`, `ablation.csv` and each
     setting's rollout outcomes (`rollouts_<setting>.csv`) into `out_dir`."""
-    from mimictouch_drake.data.dataset import read_dataset
+    from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.eval.offline import offline_mse
     from mimictouch_drake.eval.rollouts import LoadEncoders
     from mimictouch_drake.learning.knn import DemoLibrary
@@ -75,7 +75,7 @@ def RunAblation(scenario: Scenario, *, scenario_name: str, library: str, encoder
             raise ValueError(f"{name} file {path} does not exist")
     out_dir = Path(out_dir)
     enc = LoadEncoders(encoders)
-    mse = offline_mse(DemoLibrary.load(library, encoders=enc), read_dataset(test, load_raw=False),
+    mse = offline_mse(DemoLibrary.load(library, encoders=enc), read_successful(test)[1],
                       enc, weights={name: ABLATION_WEIGHTS[name] for name in settings}, seed=seed)
     rows = []
     for name in settings:

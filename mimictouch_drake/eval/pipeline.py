@@ -82,7 +82,7 @@ def _encoders(out: Path, size: PipelineSize, seed: int) -> str:
 
 
 def _library(out: Path, encoders_dir: str, result):
-    from mimictouch_drake.data.dataset import read_dataset
+    from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.eval.rollouts import LoadEncoders
     from mimictouch_drake.learning.knn import DemoLibrary
 
@@ -91,11 +91,7 @@ def _library(out: Path, encoders_dir: str, result):
     if path.exists():
         result.skipped.append("library")
         return DemoLibrary.load(path, encoders=encoders), encoders, path
-    good = [t for t in read_dataset(out / "demos" / "library.h5", load_raw=False)
-            if t.outcome == "success"]
-    if not good:
-        raise ValueError(f"{out / 'demos' / 'library.h5'}: no successful demonstration to build "
-                         "the library from")
+    _, good, _ = read_successful(out / "demos" / "library.h5")
     library = DemoLibrary.build(good, encoders, progress=True)
     library.save(path)
     return library, encoders, path
@@ -115,7 +111,7 @@ def _picture(scenario, spec, seed: int, out: Path) -> str:
 
 def RunPipeline(scenario: Scenario, *, scenario_name: str, out, quick: bool = False,
                 seed: int = 0, processes: int | None = None) -> PipelineResult:
-    from mimictouch_drake.data.dataset import read_dataset
+    from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.eval.offline import offline_mse
     from mimictouch_drake.eval.rollouts import Evaluate, PolicySpec
 
@@ -137,7 +133,7 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out, quick: bool = Fa
     stage("encoders")
     library, encoders, library_path = _library(out, encoders_dir, result)
     stage("library")
-    mse = offline_mse(library, read_dataset(out / "demos" / "test.h5", load_raw=False), encoders,
+    mse = offline_mse(library, read_successful(out / "demos" / "test.h5")[1], encoders,
                       seed=seed)["library"]
     stage("offline_mse")
     specs = {"knn": PolicySpec("knn", library=str(library_path), encoders=encoders_dir),
