@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from mimictouch_drake import DIAGRAMS_DIR
@@ -251,11 +253,28 @@ def main(argv=None) -> int:
     if getattr(args, "duration", None) is not None and args.duration <= 0:
         print("mimictouch: --duration must be > 0 s", file=sys.stderr)
         return 2
+    previous = _end_on_sigterm()
     try:
         return args.run(args)
     except (ValueError, RuntimeError, OSError) as e:
         print(f"mimictouch {args.command}: {e}", file=sys.stderr)
         return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _end_on_sigterm():
+    """Makes SIGTERM end the command as an exception would, so that what is open is closed on the
+    way out (rollout worker pools are terminated, not left running); returns the handler it
+    replaced (None when this is not the main thread, where signals cannot be handled)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def end(signum, frame):
+        raise SystemExit(128 + signum)
+
+    return signal.signal(signal.SIGTERM, end)
 
 
 if __name__ == "__main__":

@@ -158,3 +158,54 @@ def test_evaluate_command_prints_the_summary_as_json_and_writes_the_csv(tmp_path
     assert [r["seed"] for r in csv.DictReader(open(out))] == ["2"]
     assert main(["evaluate", "--policy", "knn", "--n", "1"]) == 1
     assert "--library" in capsys.readouterr().err
+
+
+def _live(pid: int) -> bool:
+    """Whether process `pid` is running (a zombie has ended: it only waits to be reaped)."""
+    from pathlib import Path
+
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _workers(pid: int) -> set[int]:
+    """Live multiprocessing workers whose parent is `pid` (from /proc)."""
+    from pathlib import Path
+
+    found = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            cmdline = (stat.parent / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and b"spawn_main" in cmdline and _live(int(stat.parent.name)):
+            found.add(int(stat.parent.name))
+    return found
+
+
+@pytest.mark.slow
+def test_sigterm_ends_an_evaluation_with_its_worker_processes(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    demo = write_dataset(tmp_path / "demo.h5", [_trajectory(_descent())])
+    command = [sys.executable, "-m", "mimictouch_drake.cli", "evaluate", "--policy", "openloop",
+               "--demo", str(demo), "--n", "8", "--processes", "2"]
+    parent = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 90
+    workers = set()
+    while len(workers) < 2 and time.monotonic() < deadline and parent.poll() is None:
+        time.sleep(0.2)
+        workers = _workers(parent.pid)
+    assert len(workers) == 2, "the worker processes never started"
+    time.sleep(2.0)  # they are simulating now
+    parent.send_signal(signal.SIGTERM)
+    assert parent.wait(timeout=30) == 128 + signal.SIGTERM
+    time.sleep(0.5)
+    left = [pid for pid in workers if _live(pid)]
+    assert not left, f"worker processes {left} outlived the evaluation"
