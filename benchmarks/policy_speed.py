@@ -1,6 +1,7 @@
 """Speed of the offline kNN policy.
 
-    python benchmarks/policy_speed.py [--json] [--rollouts N] [--library FILE --encoders SPEC]
+    python benchmarks/policy_speed.py [--json] [--rollouts N] [--large N] [--queries_only]
+                                      [--library FILE --encoders SPEC]
 
 Prints:
 * the kNN query time (one observation: normalization, search, softmax-weighted action) for a
@@ -163,6 +164,8 @@ def main() -> None:
     parser.add_argument("--rollouts", type=int, default=25, help="rollouts to time (0: skip)")
     parser.add_argument("--large", type=int, default=100_000,
                         help="keys of the large library (0: skip it)")
+    parser.add_argument("--queries_only", action="store_true",
+                        help="time the kNN queries only (no controller step, no rollouts)")
     parser.add_argument("--library", help="a library file for the controller step and the "
                         "rollouts (built with --encoders)")
     parser.add_argument("--dataset", help="with --library: a dataset whose first trajectory's "
@@ -176,9 +179,6 @@ def main() -> None:
 
         torch.set_num_threads(args.torch_threads)
 
-    from mimictouch_drake.eval.rollouts import Evaluate, LoadEncoders, PolicySpec
-    from mimictouch_drake.scenario import LoadScenario
-
     results = {}
     results["paper"] = query_times(20, 75, 2048, ("faiss", "numpy"))
     paper = results["paper"]
@@ -191,7 +191,20 @@ def main() -> None:
         print(f"kNN query, {large['keys']} keys: faiss {large['faiss_median_ms']:.2f} ms median "
               f"({large['faiss_p90_ms']:.2f} p90; {large['faiss_median_cpu_ms']:.2f} ms of CPU; "
               f"built in {large['build_s']:.0f} s) (target <= 10 ms)", flush=True)
+    if not args.queries_only:
+        results.update(controller_and_rollouts(args))
+    results["load_average"] = os.getloadavg()[0]  # other work on the machine skews the figures
+    print(f"machine load average {results['load_average']:.1f} on {os.cpu_count()} cores")
+    if args.json:
+        print(json.dumps(results))
 
+
+def controller_and_rollouts(args) -> dict:
+    """The controller step's figures and, unless --rollouts 0, the rollouts' wall time."""
+    from mimictouch_drake.eval.rollouts import Evaluate, LoadEncoders, PolicySpec
+    from mimictouch_drake.scenario import LoadScenario
+
+    results = {}
     scenario = LoadScenario(filename=DIAGRAMS_DIR / "insertion.yaml", scenario_name="Default")
     encoders = LoadEncoders(args.encoders)
     frames = audio = None
@@ -223,10 +236,7 @@ def main() -> None:
         results["evaluation"] = {"rollouts": args.rollouts, "wall_time_s": wall,
                                  "successes": evaluation.successes}
         print(f"{args.rollouts}-rollout evaluation: {wall:.0f} s wall", flush=True)
-    results["load_average"] = os.getloadavg()[0]  # other work on the machine skews the figures
-    print(f"machine load average {results['load_average']:.1f} on {os.cpu_count()} cores")
-    if args.json:
-        print(json.dumps(results))
+    return results
 
 
 if __name__ == "__main__":

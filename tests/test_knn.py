@@ -8,8 +8,10 @@ from scipy.spatial.distance import cdist, pdist
 from scipy.spatial.transform import Rotation
 
 from mimictouch_drake.learning.action_mse import normalized_action_mse
-from mimictouch_drake.learning.knn import (DemoLibrary, chordal_mean_rotation, max_pairwise_distance,
-                                           pose_features)
+from mimictouch_drake.learning import knn_faiss_search
+from mimictouch_drake.learning.knn import DemoLibrary
+from mimictouch_drake.learning.knn_keys import (chordal_mean_rotation, max_pairwise_distance,
+                                                pose_features, tilt_vectors)
 
 
 def _trajectory_keys(n_traj=6, T=30, dim=24, seed=0):
@@ -107,13 +109,13 @@ def test_numpy_and_faiss_give_identical_neighbours(large, weights, monkeypatch):
     keys, library = large
     lib = library.with_weights(weights, k=5)
     final_at_first = []  # whether the candidates' bound settled each query
-    rerank = DemoLibrary._rerank
+    rerank = knn_faiss_search.rerank
 
-    def counted(self, q, k, rows, lower, kth=np.inf, chunk=16):
+    def counted(exact, k, rows, lower, kth=np.inf, chunk=16):
         final_at_first.append(kth == np.inf)
-        return rerank(self, q, k, rows, lower, kth, chunk)
+        return rerank(exact, k, rows, lower, kth, chunk)
 
-    monkeypatch.setattr(DemoLibrary, "_rerank", counted)
+    monkeypatch.setattr(knn_faiss_search, "rerank", counted)
     for noise in (0.05, 0.5, 3.0):
         for yT, yA, X in _queries(keys, 15, seed=int(10 * noise)):
             q = lib.query_keys(yT, yA, X)
@@ -230,8 +232,6 @@ def test_bad_input_is_named(library, keys):
 
 
 def test_tilt_vectors_are_the_swing_of_z_and_ignore_the_twist():
-    from mimictouch_drake.learning.knn import tilt_vectors
-
     rng = np.random.default_rng(1)
     axis = rng.normal(size=(300, 3))
     axis[:, 2] = 0.0
