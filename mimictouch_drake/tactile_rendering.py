@@ -38,12 +38,12 @@ def _faces(surface):
         counts = np.full(mesh.num_elements(), 3, dtype=np.intp)
     else:
         mesh, fld = surface.poly_mesh_W(), surface.poly_e_MN()
-        data = np.asarray(mesh.face_data(), dtype=np.intp)  # [n, v0 .. vn-1, n, ...]
+        data = mesh.face_data()  # [n, v0 .. vn-1, n, ...]
         heads, i = [], 0
         while i < len(data):
             heads.append(i)
             i += data[i] + 1
-        heads = np.asarray(heads, dtype=np.intp)
+        data = np.asarray(data, dtype=np.intp)
         counts = data[heads]
         indices = np.delete(data, heads)
     count = mesh.num_vertices()
@@ -53,19 +53,22 @@ def _faces(surface):
 
 
 def _planes(uv: np.ndarray, values: np.ndarray, corners: np.ndarray) -> np.ndarray:
-    """(F, 3) coefficients (a, b, c) with value = a u + b v + c through each face's 3 corners.
+    """(K, F, 3) coefficients (a, b, c) with value = a u + b v + c through each face's 3 corners,
+    for each of the K fields in `values` (K, N).
 
     A face seen edge-on (degenerate in the image) gets its mean corner value as a constant.
     """
-    p = np.concatenate([uv[corners], values[corners][..., None]], axis=-1)  # (F, 3 corners, 3)
-    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    flat = np.abs(n[:, 2]) < 1e-9
-    n_d = np.where(flat, 1.0, n[:, 2])
-    a, b = -n[:, 0] / n_d, -n[:, 1] / n_d
-    c = p[:, 0, 2] - a * p[:, 0, 0] - b * p[:, 0, 1]
-    a, b = np.where(flat, 0.0, a), np.where(flat, 0.0, b)
-    c = np.where(flat, p[:, :, 2].mean(axis=1), c)
-    return np.stack([a, b, c], axis=1)
+    u, v, w = uv[corners, 0], uv[corners, 1], values[:, corners]  # (F, 3), (F, 3), (K, F, 3)
+    du1, du2 = u[:, 1] - u[:, 0], u[:, 2] - u[:, 0]
+    dv1, dv2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
+    dw1, dw2 = w[..., 1] - w[..., 0], w[..., 2] - w[..., 0]
+    det = du1 * dv2 - du2 * dv1
+    flat = np.abs(det) < 1e-9
+    inverse = np.where(flat, 0.0, 1.0 / np.where(flat, 1.0, det))
+    a = (dw1 * dv2 - dw2 * dv1) * inverse
+    b = (du1 * dw2 - du2 * dw1) * inverse
+    c = np.where(flat, w.mean(axis=-1), w[..., 0] - a * u[:, 0] - b * v[:, 0])
+    return np.stack([a, b, c], axis=-1)
 
 
 @dataclass
@@ -97,8 +100,9 @@ def ProjectContact(surfaces, X_WP, grid: PadGrid) -> ContactPolygons:
         starts = np.cumsum(face_counts) - face_counts
         corners = indices[np.stack([starts, starts + face_counts // 3,
                                     starts + (2 * face_counts) // 3], axis=1)]
-        pressure_planes.append(_planes(uv, vertex_pressure, corners))
-        depth_planes.append(_planes(uv, -vertices_P[:, 2], corners))
+        pressure, depth = _planes(uv, np.stack([vertex_pressure, -vertices_P[:, 2]]), corners)
+        pressure_planes.append(pressure)
+        depth_planes.append(depth)
         keys.append(vertex_pressure[corners].mean(axis=1))
         vertices.append(fixed[indices])
         counts.append(face_counts)
@@ -129,9 +133,9 @@ def RasterizePlanes(polygons: ContactPolygons, planes: np.ndarray, grid: PadGrid
     coefficients = np.zeros((3, len(polygons.counts) + 1), np.float32)  # column 0: no contact
     coefficients[:, 1:] = [a * step, b * step, c + (a + b) * (step - 1) / 2]
     face_ids = np.zeros(shape, np.int32)
-    faces = np.split(vertices, np.cumsum(polygons.counts)[:-1])
-    for i, face in enumerate(faces, start=1):
-        cv2.fillPoly(face_ids, [face], i, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
+    ends = np.cumsum(polygons.counts).tolist()
+    for i, (start, end) in enumerate(zip([0] + ends[:-1], ends), start=1):
+        cv2.fillPoly(face_ids, [vertices[start:end]], i, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
     corners = vertices >> SUBPIXEL_BITS
     c0, r0 = np.maximum(corners.min(axis=0), 0)
     c1, r1 = np.minimum(corners.max(axis=0) + 2, [shape[1], shape[0]])
@@ -195,19 +199,24 @@ class GelOptics:
 
 
 class NoiseBank:
-    """Seeded Gaussian pixel noise, cheap per frame: a few fields somewhat larger than the image
-    are drawn once, and each frame takes a window of one at an offset drawn by a per-frame
-    generator (the same seed and frame index always give the same noise)."""
+    """Seeded Gaussian pixel noise of standard deviation `std` (intensity levels), cheap per
+    frame: a few fields somewhat larger than the image are drawn once, and each frame takes a
+    window of one at an offset drawn by a per-frame generator (the same seed and frame index
+    always give the same noise). The fields hold the noise rounded to whole levels (the image
+    is whole levels too) in small integers, so a frame reads little memory."""
 
     FIELDS = 4
     MARGIN = 64
 
-    def __init__(self, shape, seed: int):
+    def __init__(self, shape, seed: int, std: float = 1.0):
         h, w, c = shape
         rng = np.random.default_rng([seed, 0x401])
         self._shape = (h, w)
-        self._fields = rng.standard_normal((self.FIELDS, h + self.MARGIN, w + self.MARGIN, c),
-                                           dtype=np.float32)
+        noise = std * rng.standard_normal((self.FIELDS, h + self.MARGIN, w + self.MARGIN, c),
+                                          dtype=np.float32)
+        dtype = np.int8 if 8 * std < np.iinfo(np.int8).max else np.int16
+        limit = np.iinfo(dtype).max
+        self._fields = np.clip(np.rint(noise), -limit, limit).astype(dtype)
 
     def Sample(self, rng: np.random.Generator) -> np.ndarray:
         k, dy, dx = rng.integers(0, [self.FIELDS, self.MARGIN, self.MARGIN])
@@ -218,49 +227,73 @@ class NoiseBank:
 class GelShader:
     """Shades one sensor's frames: the background, shaded by the pressed gel's normals, plus noise.
 
-    Holds the sensor's background (float32, + 0.5 for the truncating uint8 conversion) and two
-    full-size work arrays, so that a frame allocates no full-size arrays and makes few passes over
-    them (the cost of a frame on a busy machine is mostly memory traffic).
+    The shading is computed on the indentation's (coarser) grid and brought to full resolution
+    only over the rows it changes; elsewhere a frame is the background plus the noise, added in
+    small integers. A frame allocates no full-size float arrays and reads little memory (on a
+    busy machine the cost of a frame is mostly memory traffic).
     """
 
     def __init__(self, background: np.ndarray, pixel_size: float, optics: GelOptics):
         """`background`: the image of the unpressed gel, uint8 (H, W, 3)."""
-        self._background_half = background.astype(np.float32) + 0.5
-        self._image = np.empty_like(self._background_half)
-        self._shading = np.empty_like(self._background_half)
+        self._background = background
+        self._background16 = background.astype(np.int16)
+        self._sum = np.empty(background.shape, np.int16)
+        self._shading = np.empty(background.shape, np.float32)
         self._pixel_size = pixel_size
         self._optics = optics
         lights = optics.LightDirections()
         to_rgb = optics.shading_gain * np.asarray(optics.light_colors)
-        self._M_T = np.ascontiguousarray((lights.T @ to_rgb).astype(np.float32).T)
-        self._flat = (lights[:, 2] @ to_rgb).astype(np.float32)  # the unpressed gel's shading
+        M_T = (lights.T @ to_rgb).astype(np.float32).T  # RGB change per unit normal component
+        # One cv2.transform turns (d_cols nz, d_rows nz, nz) of the indentation (see _Delta) into
+        # the change of intensity: rows run along -y, so the normal's y component is -d_rows nz;
+        # the last column subtracts the unpressed gel's shading, the change for the normal
+        # (0, 0, 1), so that the change is exactly zero where the gel is flat.
+        self._to_delta = np.ascontiguousarray(
+            np.column_stack([M_T[:, 0], -M_T[:, 1], M_T[:, 2], -M_T[:, 2]]))
+
+    def _Delta(self, indentation: np.ndarray) -> np.ndarray:
+        """The change of intensity (float32, the indentation's grid x 3) the pressed gel makes."""
+        spacing = self._pixel_size * self._background.shape[1] / indentation.shape[1]
+        sigma = self._optics.spread_sigma / spacing
+        spread = cv2.GaussianBlur(indentation, (0, 0), sigma) if sigma > 0 else indentation
+        # The gel's surface is at height -spread; its unit normal is
+        # (-dh/dx, -dh/dy, 1) nz = (d_cols, -d_rows, 1) nz of the spread indentation.
+        d_rows, d_cols = np.gradient(spread, spacing)
+        nz = 1.0 / np.sqrt(d_rows * d_rows + d_cols * d_cols + 1.0)
+        return cv2.transform(cv2.merge([d_cols * nz, d_rows * nz, nz]), self._to_delta)
 
     def Shade(self, indentation: np.ndarray, noise: np.ndarray | None = None,
               out: np.ndarray | None = None) -> np.ndarray:
         """The uint8 image (written into `out` when given) for `indentation` (m), on the pad's
         grid or on a grid coarsened by a whole factor (the gel spreads an indentation over several
-        pixels, so the shading is smooth and is interpolated back to full resolution)."""
-        image = self._image
-        if np.any(indentation > 0):
-            optics, pixel_size = self._optics, self._pixel_size
-            step = image.shape[1] / indentation.shape[1]
-            sigma = optics.spread_sigma / (pixel_size * step)
-            height = -(cv2.GaussianBlur(indentation, (0, 0), sigma) if sigma > 0 else indentation)
-            d_rows, d_cols = np.gradient(height, pixel_size * step)
-            nz = 1.0 / np.sqrt(d_rows * d_rows + d_cols * d_cols + 1.0)
-            # Unit normal (-dh/dx, -dh/dy, 1) * nz, with dh/dy = -d_rows (rows run along -y).
-            normals = cv2.merge([-d_cols * nz, d_rows * nz, nz])
-            delta = cv2.transform(normals, self._M_T) - self._flat
-            if delta.shape[:2] != image.shape[:2]:
-                delta = cv2.resize(delta, (image.shape[1], image.shape[0]), dst=self._shading,
-                                   interpolation=cv2.INTER_LINEAR)
-            np.add(self._background_half, delta, out=image)
-            if noise is not None:
-                image += noise
-        elif noise is not None:
-            np.add(self._background_half, noise, out=image)
-        else:
-            np.copyto(image, self._background_half)
+        pixels, so the shading is smooth and is interpolated back to full resolution); `noise` is
+        a NoiseBank sample. Pixels are rounded to the nearest level and clipped to 0-255."""
+        height, width = self._background.shape[:2]
         if out is None:
-            out = np.empty(image.shape, np.uint8)
-        return np.clip(image, 0, 255, out=out, casting="unsafe")
+            out = np.empty(self._background.shape, np.uint8)
+        base = self._background
+        if noise is not None:
+            base = np.add(self._background16, noise, out=self._sum)
+        r0 = r1 = 0  # the full-resolution rows the shading changes
+        if np.any(indentation > 0):
+            delta = self._Delta(indentation)
+            step = height // delta.shape[0]
+            changed = np.flatnonzero(delta.any(axis=(1, 2)))
+            if len(changed) and step * delta.shape[0] == height and step * delta.shape[1] == width:
+                # Coarse rows a..b-1 (one zero row of margin each side) resize exactly to
+                # full-resolution rows step*a..step*b-1, as the whole image would.
+                a, b = max(changed[0] - 1, 0), min(changed[-1] + 2, delta.shape[0])
+                r0, r1 = step * a, step * b
+                delta = delta[a:b]
+            elif len(changed):
+                r0, r1 = 0, height
+            if r1 > r0:
+                shading = self._shading[r0:r1]
+                cv2.resize(delta, (width, r1 - r0), dst=shading, interpolation=cv2.INTER_LINEAR)
+                cv2.add(shading, base[r0:r1], dst=out[r0:r1], dtype=cv2.CV_8U)
+        for rows in (slice(0, r0), slice(r1, height)):
+            if base is self._background:
+                np.copyto(out[rows], base[rows])
+            else:
+                np.clip(base[rows], 0, 255, out=out[rows], casting="unsafe")
+        return out

@@ -79,7 +79,8 @@ class TactileSensor(LeafSystem):
         self._X_BP = pad_frame.GetFixedPoseInBodyFrame()
         self._background = config.optics.Background(config.width, config.height, config.seed)
         self._shader = GelShader(self._background, config.pixel_size, config.optics)
-        self._noise = NoiseBank(self._background.shape, config.seed) if config.noise_std > 0 else None
+        self._noise = (NoiseBank(self._background.shape, config.seed, config.noise_std)
+                       if config.noise_std > 0 else None)
         self._contact = self.DeclareAbstractInputPort(
             "contact_results", plant.get_contact_results_output_port().Allocate())
         self._poses = self.DeclareAbstractInputPort(
@@ -127,7 +128,6 @@ class TactileSensor(LeafSystem):
         noise = None
         if self._noise is not None:
             noise = self._noise.Sample(np.random.default_rng([c.seed, frame_index]))
-            noise = noise * c.noise_std if c.noise_std != 1.0 else noise
         self._shader.Shade(indentation, noise, out=image.mutable_data)
         force = np.zeros(3)
         if X_WP is not None:
