@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from scipy.spatial.distance import cdist, pdist
 from scipy.spatial.transform import Rotation
 
-from mimictouch_drake.learning.action_mse import normalized_action_mse
 from mimictouch_drake.learning import knn_faiss_search
+from mimictouch_drake.learning.action_mse import normalized_action_mse
 from mimictouch_drake.learning.knn import DemoLibrary
+from mimictouch_drake.learning.knn_distances import k_smallest
 from mimictouch_drake.learning.knn_keys import (chordal_mean_rotation, max_pairwise_distance,
                                                 pose_features, tilt_vectors)
 
@@ -246,3 +249,42 @@ def test_tilt_vectors_are_the_swing_of_z_and_ignore_the_twist():
     np.testing.assert_allclose(tilt_vectors(twist.as_matrix()), 0.0, atol=1e-12)
     small = Rotation.from_rotvec([[1e-9, 0, 0], [0, 0, 0]]).as_matrix()
     np.testing.assert_allclose(tilt_vectors(small), [[1e-9, 0, 0], [0, 0, 0]], atol=1e-15)
+
+
+def test_k_smallest_orders_ties_by_index():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        d = rng.integers(0, 6, size=40).astype(np.float64)  # many ties, also at the k-th
+        k = int(rng.integers(1, 41))
+        indices, distances = k_smallest(d, k)
+        expected = np.lexsort((np.arange(len(d)), d))[:k]
+        np.testing.assert_array_equal(indices, expected)
+        np.testing.assert_array_equal(distances, d[expected])
+
+
+def _rewrite(path, out, **changes):
+    """A copy of the library file `path` at `out` with arrays replaced (None: removed)."""
+    with np.load(path) as f:
+        arrays = {name: f[name] for name in f.files}
+    for name, value in changes.items():
+        if value is None:
+            del arrays[name]
+        else:
+            arrays[name] = value
+    np.savez(out, **arrays)
+    return out
+
+
+def test_library_file_fields_are_checked(library, tmp_path):
+    path = library.save(tmp_path / "lib.npz")
+    with np.load(path) as f:
+        meta = json.loads(f["meta"].tobytes())
+    old = np.frombuffer(json.dumps({**meta, "schema_version": 1}).encode(), np.uint8)
+    bad = {"schema_version": {"meta": old},
+           "audio_basis: missing": {"audio_basis": None},
+           r"tactile_projected: expected shape \(180, 7\)": {
+               "tactile_projected": np.zeros((180, 5), np.float32)},
+           "actions: contains NaN": {"actions": np.full((180, 6), np.nan)}}
+    for message, changes in bad.items():
+        with pytest.raises(ValueError, match=f"bad.npz: {message}"):
+            DemoLibrary.load(_rewrite(path, tmp_path / "bad.npz", **changes))

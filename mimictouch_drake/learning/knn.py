@@ -53,7 +53,8 @@ class DemoLibrary:
     """Keys, actions, normalization and k of a demonstration library (see the module docstring).
 
     Make one with `build` (from trajectories and encoders), `from_keys` (from embeddings already
-    computed) or `load`."""
+    computed) or `load`. `faiss_search`, when given, is a `FaissSearch` of these `projections` to
+    share (its indexes do not depend on the weights: `with_weights`)."""
 
     def __init__(self, *, keys: dict, scales: dict, R_ref, pose_part_scales, projections: dict,
                  actions, trajectory_ids, serials, k: int, k_choices, validation_mse, weights,
@@ -223,7 +224,7 @@ class DemoLibrary:
 
     def distances(self, q: dict, rows=None) -> np.ndarray:
         """Exact weighted distances of the normalized query `q` to the keys `rows` (default all),
-        as the module docstring says."""
+        as every search computes them (`knn_distances`)."""
         return weighted_distances(self._keys, self._active,
                                   [q[m].astype(np.float32) for m, _ in self._active], rows)
 
