@@ -9,6 +9,11 @@ the fixture) with both sensors against the bare station in the same run (target:
 bare figure). The bare and the sensing station run alternately `--repeats` times and the best
 run of each counts; the same ratio in CPU time of the simulating thread is printed too, which
 a busy machine disturbs less than wall time.
+
+The scripted insertion does not look at the sensors, and the tactile image is drawn only when
+its output is read (as a Drake camera renders on demand); so a third station runs alongside,
+with the SensorLogger reading the image and the audio every 1/15 s and the pose at 60 Hz, as
+data collection does: its figures (`logging_*`) include the drawing of every frame.
 """
 
 from __future__ import annotations
@@ -33,9 +38,11 @@ def _best_ms(f, number: int) -> float:
     return min(timeit.repeat(f, number=number, repeat=5)) / number * 1e3
 
 
-def _timed_run(scenario, duration: float, sensors: bool) -> tuple[float, float]:
-    """(wall s, CPU s of this thread) of one episode of `duration` simulated seconds."""
-    episode = InsertionEpisode(scenario, sensors=sensors)
+def _timed_run(scenario, duration: float, station: str) -> tuple[float, float]:
+    """(wall s, CPU s of this thread) of one episode of `duration` simulated seconds of the
+    `station`: "bare", "sensors" or "logging" (the sensors, read by the SensorLogger)."""
+    episode = InsertionEpisode(scenario, sensors=station != "bare",
+                               log_sensors=station == "logging")
     cpu = time.thread_time()
     wall = episode.run(duration=duration).wall_time_s
     return wall, time.thread_time() - cpu
@@ -69,32 +76,39 @@ def main() -> None:
     state.SetFrom(synthesizer_context.get_discrete_state())
     audio_ms = _best_ms(lambda: synthesizer.Synthesize(synthesizer_context, state), 200)
 
-    runs = {False: [], True: []}
+    stations = ("bare", "sensors", "logging")
+    runs = {station: [] for station in stations}
     for _ in range(args.repeats):
-        for sensors in (False, True):
-            runs[sensors].append(_timed_run(scenario, args.duration, sensors))
-    (bare_wall, bare_cpu), (wall, cpu) = (
-        (min(w for w, _ in runs[s]), min(c for _, c in runs[s])) for s in (False, True))
-    bare, with_sensors = args.duration / bare_wall, args.duration / wall
+        for station in stations:
+            runs[station].append(_timed_run(scenario, args.duration, station))
+    wall = {s: min(w for w, _ in runs[s]) for s in stations}
+    cpu = {s: min(c for _, c in runs[s]) for s in stations}
+    rtf = {s: args.duration / wall[s] for s in stations}
     c = scenario.tactile
     figures = {"scenario": args.scenario_name, "tactile_frame_ms": round(tactile_ms, 3),
                "tactile_size": [c.height, c.width], "audio_chunk_ms": round(audio_ms, 3),
-               "realtime_factor_bare": round(bare, 3),
-               "realtime_factor_with_sensors": round(with_sensors, 3),
-               "sensors_over_bare": round(with_sensors / bare, 3),
-               "cpu_s_bare": round(bare_cpu, 3), "cpu_s_with_sensors": round(cpu, 3),
-               "cpu_sensors_over_bare": round(bare_cpu / cpu, 3),
+               "realtime_factor_bare": round(rtf["bare"], 3),
+               "realtime_factor_with_sensors": round(rtf["sensors"], 3),
+               "sensors_over_bare": round(rtf["sensors"] / rtf["bare"], 3),
+               "cpu_s_bare": round(cpu["bare"], 3), "cpu_s_with_sensors": round(cpu["sensors"], 3),
+               "cpu_sensors_over_bare": round(cpu["bare"] / cpu["sensors"], 3),
+               "realtime_factor_logging": round(rtf["logging"], 3),
+               "logging_over_bare": round(rtf["logging"] / rtf["bare"], 3),
+               "cpu_s_logging": round(cpu["logging"], 3),
+               "cpu_logging_over_bare": round(cpu["bare"] / cpu["logging"], 3),
                "load_average_1min": round(os.getloadavg()[0], 2)}
     if args.json:
         print(json.dumps(figures))
     else:
         print(f"tactile frame ({c.height} x {c.width}): {tactile_ms:.2f} ms  (target <= 3 ms)")
         print(f"audio chunk synthesis (1/15 s):  {audio_ms:.3f} ms  (target <= 1 ms)")
-        print(f"real-time factor, {args.scenario_name}, {args.duration:.1f} s: bare {bare:.2f}x, "
-              f"with sensors {with_sensors:.2f}x, ratio {with_sensors / bare:.2f}  "
-              f"(target >= 0.9); in CPU time {bare_cpu / cpu:.2f}; load average "
-              f"{os.getloadavg()[0]:.1f}")
-
+        print(f"real-time factor, {args.scenario_name}, {args.duration:.1f} s: bare "
+              f"{rtf['bare']:.2f}x, with sensors {rtf['sensors']:.2f}x, ratio "
+              f"{figures['sensors_over_bare']:.2f}  (target >= 0.9); in CPU time "
+              f"{figures['cpu_sensors_over_bare']:.2f}")
+        print(f"  with the sensors logged every frame: {rtf['logging']:.2f}x, ratio "
+              f"{figures['logging_over_bare']:.2f}; in CPU time "
+              f"{figures['cpu_logging_over_bare']:.2f}; load average {os.getloadavg()[0]:.1f}")
 
 if __name__ == "__main__":
     main()

@@ -55,6 +55,10 @@ class TactileSensor(LeafSystem):
     height x width, Pa) and `pad_force` ([normal, shear_x, shear_y] of the contact force on the
     pad in P, N; normal is positive when pressing into the gel).
 
+    The periodic event keeps the frame's contact polygons, its index (which seeds its noise) and
+    the pad force in state; the image and the pressure map are drawn from them when those outputs
+    are evaluated, at most once per frame (as a Drake camera renders when its image is asked for).
+
     .. pydrake_system::
 
         name: TactileSensor
@@ -85,17 +89,20 @@ class TactileSensor(LeafSystem):
             "contact_results", plant.get_contact_results_output_port().Allocate())
         self._poses = self.DeclareAbstractInputPort(
             "body_poses", plant.get_body_poses_output_port().Allocate())
-        blank = self.Render(None, None, 0)
-        self._image = self.DeclareAbstractState(Value(blank[0]))
-        self._polygons = self.DeclareAbstractState(Value(blank[1]))
+        self._polygons = self.DeclareAbstractState(Value(ProjectContact([], None, self._grid)))
+        self._frame = self.DeclareDiscreteState(1)  # the index of the frame the polygons are of
         self._force = self.DeclareDiscreteState(3)
         self.period = 1.0 / config.rate
         self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._update)
-        self.DeclareStateOutputPort("tactile_image", self._image)
+        polygons = self.abstract_state_ticket(self._polygons)
+        self.DeclareAbstractOutputPort(
+            "tactile_image", lambda: Value(ImageRgb8U(config.width, config.height)),
+            self._calc_image,
+            prerequisites_of_calc={polygons, self.discrete_state_ticket(self._frame)})
         self.DeclareAbstractOutputPort(
             "pressure_map", lambda: Value(np.zeros((config.height, config.width), np.float32)),
-            self._calc_pressure, prerequisites_of_calc={self.abstract_state_ticket(self._polygons)})
+            self._calc_pressure, prerequisites_of_calc={polygons})
         self.DeclareStateOutputPort("pad_force", self._force)
 
     @property
@@ -106,34 +113,42 @@ class TactileSensor(LeafSystem):
     def Render(self, contact_results, X_WP, frame_index: int, out=None):
         """One frame: (ImageRgb8U, ContactPolygons, [normal, shear_x, shear_y]) for the given
         contact results and pad pose X_WP; `frame_index` seeds its noise. The image is drawn into
-        `out` when given. The pressure map is drawn from the polygons only when the
-        `pressure_map` output is asked for."""
-        c = self._config
+        `out` when given."""
+        polygons, force = self._Contact(contact_results, X_WP)
+        return self._Image(polygons, frame_index, out), polygons, force
+
+    def _Contact(self, contact_results, X_WP):
+        """(ContactPolygons, [normal, shear_x, shear_y]) of the pad's contact."""
         surfaces = []
         force_W = np.zeros(3)
-        if contact_results is not None:
-            for i in range(contact_results.num_hydroelastic_contacts()):
-                info = contact_results.hydroelastic_contact_info(i)
-                surface = info.contact_surface()
-                if surface.id_M() in self._pad_geometries:
-                    force_W += info.F_Ac_W().translational()
-                elif surface.id_N() in self._pad_geometries:
-                    force_W -= info.F_Ac_W().translational()
-                else:
-                    continue
-                surfaces.append(surface)
-        polygons = ProjectContact(surfaces, X_WP, self._grid)
+        for i in range(contact_results.num_hydroelastic_contacts()):
+            info = contact_results.hydroelastic_contact_info(i)
+            surface = info.contact_surface()
+            if surface.id_M() in self._pad_geometries:
+                force_W += info.F_Ac_W().translational()
+            elif surface.id_N() in self._pad_geometries:
+                force_W -= info.F_Ac_W().translational()
+            else:
+                continue
+            surfaces.append(surface)
+        F_P = X_WP.rotation().inverse() @ force_W
+        return ProjectContact(surfaces, X_WP, self._grid), np.array([-F_P[2], F_P[0], F_P[1]])
+
+    def _Image(self, polygons, frame_index: int, out=None):
+        """The frame's image (drawn into the ImageRgb8U `out` when given)."""
+        c = self._config
         indentation = RasterizePlanes(polygons, polygons.depth_planes, self._grid, SHADING_STEP)
         image = out if out is not None else ImageRgb8U(c.width, c.height)
         noise = None
         if self._noise is not None:
             noise = self._noise.Sample(np.random.default_rng([c.seed, frame_index]))
         self._shader.Shade(indentation, noise, out=image.mutable_data)
-        force = np.zeros(3)
-        if X_WP is not None:
-            F_P = X_WP.rotation().inverse() @ force_W
-            force = np.array([-F_P[2], F_P[0], F_P[1]])
-        return image, polygons, force
+        return image
+
+    def _calc_image(self, context, output):
+        frame_index = int(context.get_discrete_state(self._frame).get_value()[0])
+        self._Image(context.get_abstract_state(self._polygons).get_value(), frame_index,
+                    output.get_mutable_value())
 
     def _calc_pressure(self, context, output):
         polygons = context.get_abstract_state(self._polygons).get_value()
@@ -144,10 +159,8 @@ class TactileSensor(LeafSystem):
         return self._poses.Eval(context)[self._pad_body] @ self._X_BP
 
     def _update(self, context, state):
-        X_WP = self.PadPose(context)
-        frame_index = int(round(context.get_time() * self._config.rate))
-        # Drawn straight into the new state's image (a copy of the last frame's).
-        image = state.get_mutable_abstract_state(self._image).get_mutable_value()
-        _, polygons, force = self.Render(self._contact.Eval(context), X_WP, frame_index, image)
+        polygons, force = self._Contact(self._contact.Eval(context), self.PadPose(context))
         state.get_mutable_abstract_state(self._polygons).set_value(polygons)
+        state.get_mutable_discrete_state(self._frame).set_value(
+            [round(context.get_time() * self._config.rate)])
         state.get_mutable_discrete_state(self._force).set_value(force)
