@@ -90,11 +90,17 @@ class DemoLibrary:
     @classmethod
     def from_keys(cls, *, tactile, audio, X_WE, actions, trajectory_ids, serials,
                   k=DEFAULT_K_CHOICES, weights=(1.0, 1.0, 1.0), encoders_identity: str = "",
-                  search: str = "auto", search_rank: int = 64, exact_limit: int = 4096,
+                  search: str = "auto", search_rank: int = 32, exact_limit: int = 4096,
                   seed: int = 0) -> "DemoLibrary":
         """A library from (N, tactile_dim) and (N, audio_dim) embeddings, (N, 4, 4) poses, (N, 6)
         actions, (N,) trajectory ids and serial numbers. `k` is one k or a list to choose from by
-        validation MSE."""
+        validation MSE.
+
+        `search_rank` is the rank of the faiss search's projections (`knn_faiss_search`); any rank
+        gives the same neighbours. 32 rather than 64 reads half the basis per query: 0.35 instead
+        of 0.43 ms for 1,500 synthetic keys of 2 x 2048 dimensions, the same time for 100,000 and
+        for a 792-key library of 2 x 512 (whose embeddings hold 99% of their variance in 42
+        dimensions or fewer), with 10 to 20% more exact distances."""
         X = as_poses(X_WE, "X_WE")
         N = len(X)
         raw = {"tactile": np.asarray(tactile), "audio": np.asarray(audio)}

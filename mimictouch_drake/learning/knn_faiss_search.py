@@ -1,19 +1,19 @@
 """The demonstration library's exact nearest-neighbour search with faiss, for large libraries.
 
-Each input is projected on the library's leading `rank` principal directions U (a seeded
-randomized range finder) plus one coordinate for the norm of what is left,
-``[U^T (x - mu), ||(I - U U^T)(x - mu)||]``; the distance between two projected keys is never larger
-than the true one. One flat (exact) faiss L2 index per input returns the c keys with the smallest
-projected distance d'_m; a key that faiss did not return for input m has d'_m >= D_m (the c-th
-smallest), so a key's distance is at least the sum over inputs of w_m times d'_m where faiss
+Each input is projected on the library's leading `rank` principal directions U (a seeded randomized
+range finder) plus one coordinate for the norm of what is left,
+``[U^T (x - mu), ||(I - U U^T)(x - mu)||]``; the distance between two projected keys is never
+larger than the true one. One flat (exact) faiss L2 index per input returns the c keys with the
+smallest projected distance d'_m; a key that faiss did not return for input m has d'_m >= D_m (the
+c-th smallest), so a key's distance is at least the sum over inputs of w_m times d'_m where faiss
 returned it and D_m elsewhere: for a key among none of the candidate sets, B = sum_m w_m D_m. For
 the union of the candidates, exact distances (the library's, so that the result is the numpy
 search's bit for bit) are taken in the order of those lower bounds until the next bound exceeds the
 k-th exact distance so far, then sorted by (distance, index); when B exceeds the k-th distance the
 answer is final, otherwise c grows (up to every key, 8 times more each round, the k-th distance so
-far bounding the rerank). Only a few full keys are read per query (about 17 for 1,500 keys of
-2 x 2048 dimensions, 30 for 100,000). The bounds are lowered slightly for float32 rounding, which
-can only add work, never drop a key. The indexes do not depend on the weights, so one
+far bounding the rerank). Only a few full keys are read per query (about 22 for 1,500 keys of 2 x
+2048 dimensions, 36 for 100,000, at rank 32). The bounds are lowered slightly for float32 rounding,
+which can only add work, never drop a key. The indexes do not depend on the weights, so one
 `FaissSearch` serves every weighting of a library; faiss runs on one thread (one query at a time).
 """
 
