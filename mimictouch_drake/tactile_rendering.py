@@ -28,9 +28,10 @@ class PadGrid:
         return np.stack([u, v], axis=1)
 
 
-def _faces(surface):
-    """(vertices in W (N, 3), pressure at each vertex (N,), vertex counts of the faces (F,),
-    the faces' vertex indices one face after another (sum of counts,))."""
+def SurfaceFaces(surface) -> tuple:
+    """A contact surface's faces as numpy arrays: (vertices in W (N, 3), pressure at each vertex
+    (N,), vertex counts of the faces (F,), the faces' vertex indices one face after another (sum
+    of counts,)). They stay valid after the contact results they were read from are gone."""
     if surface.is_triangle():
         mesh, fld = surface.tri_mesh_W(), surface.tri_e_MN()
         indices = np.array([[t.vertex(i) for i in range(3)] for t in mesh.triangles()],
@@ -84,16 +85,16 @@ class ContactPolygons:
     depth_planes: np.ndarray  # (F, 3)
 
 
-def ProjectContact(surfaces, X_WP, grid: PadGrid) -> ContactPolygons:
-    """Projects the contact surfaces into the pad's pixel grid (see ContactPolygons)."""
-    if not surfaces:
+def ProjectContact(surfaces_faces, X_WP, grid: PadGrid) -> ContactPolygons:
+    """Projects contact surfaces, given by their SurfaceFaces, into the pad's pixel grid (see
+    ContactPolygons)."""
+    if not surfaces_faces:
         return ContactPolygons(np.zeros((0, 2), np.int32), np.zeros(0, np.intp),
                                np.zeros((0, 3)), np.zeros((0, 3)))
     X_PW = X_WP.inverse()
     R, p = X_PW.rotation().matrix(), X_PW.translation()
     keys, vertices, counts, pressure_planes, depth_planes = [], [], [], [], []
-    for surface in surfaces:
-        vertices_W, vertex_pressure, face_counts, indices = _faces(surface)
+    for vertices_W, vertex_pressure, face_counts, indices in surfaces_faces:
         vertices_P = vertices_W @ R.T + p
         uv = grid.ToPixels(vertices_P)
         fixed = np.round(uv * (1 << SUBPIXEL_BITS)).astype(np.int32)

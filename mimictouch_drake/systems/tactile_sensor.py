@@ -4,11 +4,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 from pydrake.systems.sensors import ImageRgb8U
 
 from mimictouch_drake.tactile_rendering import (SHADING_STEP, GelOptics, GelShader, NoiseBank,
-                                                PadGrid, ProjectContact, RasterizePlanes)
+                                                PadGrid, ProjectContact, RasterizePlanes,
+                                                SurfaceFaces)
 
 
 @dataclass
@@ -55,9 +56,10 @@ class TactileSensor(LeafSystem):
     height x width, Pa) and `pad_force` ([normal, shear_x, shear_y] of the contact force on the
     pad in P, N; normal is positive when pressing into the gel).
 
-    The periodic event keeps the frame's contact polygons, its index (which seeds its noise) and
-    the pad force in state; the image and the pressure map are drawn from them when those outputs
-    are evaluated, at most once per frame (as a Drake camera renders when its image is asked for).
+    The periodic event keeps in state what the frame needs of the contact (the surfaces' faces and
+    the pad pose), its index (which seeds its noise) and the pad force; the polygons, the image
+    and the pressure map are computed from them when those outputs are evaluated, at most once
+    per frame (as a Drake camera renders when its image is asked for).
 
     .. pydrake_system::
 
@@ -89,13 +91,19 @@ class TactileSensor(LeafSystem):
             "contact_results", plant.get_contact_results_output_port().Allocate())
         self._poses = self.DeclareAbstractInputPort(
             "body_poses", plant.get_body_poses_output_port().Allocate())
-        self._polygons = self.DeclareAbstractState(Value(ProjectContact([], None, self._grid)))
-        self._frame = self.DeclareDiscreteState(1)  # the index of the frame the polygons are of
+        # The frame's contact: (SurfaceFaces of each surface touching the pad, X_WP).
+        self._contact_faces = self.DeclareAbstractState(Value(([], None)))
+        self._frame = self.DeclareDiscreteState(1)  # the index of the frame the contact is of
         self._force = self.DeclareDiscreteState(3)
         self.period = 1.0 / config.rate
         self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._update)
-        polygons = self.abstract_state_ticket(self._polygons)
+        self._polygons = self.DeclareCacheEntry(
+            "contact polygons",
+            ValueProducer(allocate=lambda: Value(ProjectContact([], None, self._grid)),
+                          calc=self._calc_polygons),
+            prerequisites_of_calc={self.abstract_state_ticket(self._contact_faces)})
+        polygons = self._polygons.ticket()
         self.DeclareAbstractOutputPort(
             "tactile_image", lambda: Value(ImageRgb8U(config.width, config.height)),
             self._calc_image,
@@ -114,12 +122,13 @@ class TactileSensor(LeafSystem):
         """One frame: (ImageRgb8U, ContactPolygons, [normal, shear_x, shear_y]) for the given
         contact results and pad pose X_WP; `frame_index` seeds its noise. The image is drawn into
         `out` when given."""
-        polygons, force = self._Contact(contact_results, X_WP)
+        faces, force = self._Contact(contact_results, X_WP)
+        polygons = ProjectContact(faces, X_WP, self._grid)
         return self._Image(polygons, frame_index, out), polygons, force
 
     def _Contact(self, contact_results, X_WP):
-        """(ContactPolygons, [normal, shear_x, shear_y]) of the pad's contact."""
-        surfaces = []
+        """(SurfaceFaces of each surface touching the pad, [normal, shear_x, shear_y])."""
+        faces = []
         force_W = np.zeros(3)
         for i in range(contact_results.num_hydroelastic_contacts()):
             info = contact_results.hydroelastic_contact_info(i)
@@ -130,9 +139,9 @@ class TactileSensor(LeafSystem):
                 force_W -= info.F_Ac_W().translational()
             else:
                 continue
-            surfaces.append(surface)
+            faces.append(SurfaceFaces(surface))
         F_P = X_WP.rotation().inverse() @ force_W
-        return ProjectContact(surfaces, X_WP, self._grid), np.array([-F_P[2], F_P[0], F_P[1]])
+        return faces, np.array([-F_P[2], F_P[0], F_P[1]])
 
     def _Image(self, polygons, frame_index: int, out=None):
         """The frame's image (drawn into the ImageRgb8U `out` when given)."""
@@ -145,13 +154,16 @@ class TactileSensor(LeafSystem):
         self._shader.Shade(indentation, noise, out=image.mutable_data)
         return image
 
+    def _calc_polygons(self, context, value):
+        faces, X_WP = context.get_abstract_state(self._contact_faces).get_value()
+        value.set_value(ProjectContact(faces, X_WP, self._grid))
+
     def _calc_image(self, context, output):
         frame_index = int(context.get_discrete_state(self._frame).get_value()[0])
-        self._Image(context.get_abstract_state(self._polygons).get_value(), frame_index,
-                    output.get_mutable_value())
+        self._Image(self._polygons.Eval(context), frame_index, output.get_mutable_value())
 
     def _calc_pressure(self, context, output):
-        polygons = context.get_abstract_state(self._polygons).get_value()
+        polygons = self._polygons.Eval(context)
         output.set_value(RasterizePlanes(polygons, polygons.pressure_planes, self._grid))
 
     def PadPose(self, context):
@@ -159,8 +171,9 @@ class TactileSensor(LeafSystem):
         return self._poses.Eval(context)[self._pad_body] @ self._X_BP
 
     def _update(self, context, state):
-        polygons, force = self._Contact(self._contact.Eval(context), self.PadPose(context))
-        state.get_mutable_abstract_state(self._polygons).set_value(polygons)
+        X_WP = self.PadPose(context)
+        faces, force = self._Contact(self._contact.Eval(context), X_WP)
+        state.get_mutable_abstract_state(self._contact_faces).set_value((faces, X_WP))
         state.get_mutable_discrete_state(self._frame).set_value(
             [round(context.get_time() * self._config.rate)])
         state.get_mutable_discrete_state(self._force).set_value(force)
