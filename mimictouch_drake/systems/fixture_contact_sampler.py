@@ -129,9 +129,9 @@ class FixtureContactSampler(LeafSystem):
             id_M, id_N = surface.id_M(), surface.id_N()
             if id_M not in fixture and id_N not in fixture:
                 continue
-            faces = surface.num_faces()
-            n = sum(surface.area(f) * surface.face_normal(f)
-                    for f in range(0, faces, max(1, faces // _NORMAL_FACES)))
+            faces = range(0, surface.num_faces(), max(1, surface.num_faces() // _NORMAL_FACES))
+            n = (np.array([surface.area(f) for f in faces])
+                 @ np.array([surface.face_normal(f) for f in faces]))
             n = n / math.sqrt(n @ n)  # out of N, into M
             f_n = max(0.0, float(info.F_Ac_W().translational() @ n))
             if f_n == 0.0:
