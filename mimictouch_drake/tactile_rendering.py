@@ -31,7 +31,7 @@ class PadGrid:
 def SurfaceFaces(surface) -> tuple:
     """A contact surface's faces as numpy arrays: (vertices in W (N, 3), pressure at each vertex
     (N,), vertex counts of the faces (F,), the faces' vertex indices one face after another (sum
-    of counts,)). They stay valid after the contact results they were read from are gone."""
+    of counts,))."""
     if surface.is_triangle():
         mesh, fld = surface.tri_mesh_W(), surface.tri_e_MN()
         indices = np.array([[t.vertex(i) for i in range(3)] for t in mesh.triangles()],

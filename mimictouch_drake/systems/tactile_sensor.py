@@ -1,5 +1,6 @@
 """TactileSensor: a GelSight-like image of the gel pad, rendered from hydroelastic contact."""
 
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -56,10 +57,10 @@ class TactileSensor(LeafSystem):
     height x width, Pa) and `pad_force` ([normal, shear_x, shear_y] of the contact force on the
     pad in P, N; normal is positive when pressing into the gel).
 
-    The periodic event keeps in state what the frame needs of the contact (the surfaces' faces and
-    the pad pose), its index (which seeds its noise) and the pad force; the polygons, the image
-    and the pressure map are computed from them when those outputs are evaluated, at most once
-    per frame (as a Drake camera renders when its image is asked for).
+    The periodic event keeps in state the frame's contact (copies of the surfaces touching the
+    pad, and the pad pose), its index (which seeds its noise) and the pad force; the polygons,
+    the image and the pressure map are computed from them when those outputs are evaluated, at
+    most once per frame (as a Drake camera renders when its image is asked for).
 
     .. pydrake_system::
 
@@ -91,8 +92,8 @@ class TactileSensor(LeafSystem):
             "contact_results", plant.get_contact_results_output_port().Allocate())
         self._poses = self.DeclareAbstractInputPort(
             "body_poses", plant.get_body_poses_output_port().Allocate())
-        # The frame's contact: (SurfaceFaces of each surface touching the pad, X_WP).
-        self._contact_faces = self.DeclareAbstractState(Value(([], None)))
+        # The frame's contact: (copies of the ContactSurfaces touching the pad, X_WP).
+        self._frame_contact = self.DeclareAbstractState(Value(([], None)))
         self._frame = self.DeclareDiscreteState(1)  # the index of the frame the contact is of
         self._force = self.DeclareDiscreteState(3)
         self.period = 1.0 / config.rate
@@ -102,7 +103,7 @@ class TactileSensor(LeafSystem):
             "contact polygons",
             ValueProducer(allocate=lambda: Value(ProjectContact([], None, self._grid)),
                           calc=self._calc_polygons),
-            prerequisites_of_calc={self.abstract_state_ticket(self._contact_faces)})
+            prerequisites_of_calc={self.abstract_state_ticket(self._frame_contact)})
         polygons = self._polygons.ticket()
         self.DeclareAbstractOutputPort(
             "tactile_image", lambda: Value(ImageRgb8U(config.width, config.height)),
@@ -122,13 +123,13 @@ class TactileSensor(LeafSystem):
         """One frame: (ImageRgb8U, ContactPolygons, [normal, shear_x, shear_y]) for the given
         contact results and pad pose X_WP; `frame_index` seeds its noise. The image is drawn into
         `out` when given."""
-        faces, force = self._Contact(contact_results, X_WP)
-        polygons = ProjectContact(faces, X_WP, self._grid)
+        surfaces, force = self._Contact(contact_results, X_WP)
+        polygons = ProjectContact(list(map(SurfaceFaces, surfaces)), X_WP, self._grid)
         return self._Image(polygons, frame_index, out), polygons, force
 
     def _Contact(self, contact_results, X_WP):
-        """(SurfaceFaces of each surface touching the pad, [normal, shear_x, shear_y])."""
-        faces = []
+        """(copies of the contact surfaces touching the pad, [normal, shear_x, shear_y])."""
+        surfaces = []
         force_W = np.zeros(3)
         for i in range(contact_results.num_hydroelastic_contacts()):
             info = contact_results.hydroelastic_contact_info(i)
@@ -139,9 +140,9 @@ class TactileSensor(LeafSystem):
                 force_W -= info.F_Ac_W().translational()
             else:
                 continue
-            faces.append(SurfaceFaces(surface))
+            surfaces.append(copy.copy(surface))  # outlives the contact results
         F_P = X_WP.rotation().inverse() @ force_W
-        return faces, np.array([-F_P[2], F_P[0], F_P[1]])
+        return surfaces, np.array([-F_P[2], F_P[0], F_P[1]])
 
     def _Image(self, polygons, frame_index: int, out=None):
         """The frame's image (drawn into the ImageRgb8U `out` when given)."""
@@ -155,8 +156,8 @@ class TactileSensor(LeafSystem):
         return image
 
     def _calc_polygons(self, context, value):
-        faces, X_WP = context.get_abstract_state(self._contact_faces).get_value()
-        value.set_value(ProjectContact(faces, X_WP, self._grid))
+        surfaces, X_WP = context.get_abstract_state(self._frame_contact).get_value()
+        value.set_value(ProjectContact(list(map(SurfaceFaces, surfaces)), X_WP, self._grid))
 
     def _calc_image(self, context, output):
         frame_index = int(context.get_discrete_state(self._frame).get_value()[0])
@@ -172,8 +173,8 @@ class TactileSensor(LeafSystem):
 
     def _update(self, context, state):
         X_WP = self.PadPose(context)
-        faces, force = self._Contact(self._contact.Eval(context), X_WP)
-        state.get_mutable_abstract_state(self._contact_faces).set_value((faces, X_WP))
+        surfaces, force = self._Contact(self._contact.Eval(context), X_WP)
+        state.get_mutable_abstract_state(self._frame_contact).set_value((surfaces, X_WP))
         state.get_mutable_discrete_state(self._frame).set_value(
             [round(context.get_time() * self._config.rate)])
         state.get_mutable_discrete_state(self._force).set_value(force)
