@@ -48,8 +48,9 @@ class FixtureContactSampler(LeafSystem):
 
     Connect the inputs to the plant's `get_contact_results_output_port()`,
     `get_body_poses_output_port()` and `get_body_spatial_velocities_output_port()`. A sample at
-    a plant step reuses the contact results the plant's own step computes (about 0.1 ms per
-    sample with one peg-fixture contact on a 2-core machine).
+    a plant step reuses the contact results the plant's own step computes; what it costs is
+    Python reading them (0.05 ms per sample with one peg-fixture contact when timed alone, about
+    0.19 ms inside a running simulation, whose plant step leaves the caches cold; 2-core machine).
     """
 
     def __init__(self, *, plant, fixture_bodies, p_WM, period: float, capacity: int,
