@@ -4,17 +4,16 @@ Each input is projected on the library's leading `rank` principal directions U (
 range finder) plus one coordinate for the norm of what is left,
 ``[U^T (x - mu), ||(I - U U^T)(x - mu)||]``; the distance between two projected keys is never
 larger than the true one. One flat (exact) faiss L2 index per input returns the c keys with the
-smallest projected distance d'_m; a key that faiss did not return for input m has d'_m >= D_m (the
-c-th smallest), so a key's distance is at least the sum over inputs of w_m times d'_m where faiss
-returned it and D_m elsewhere: for a key among none of the candidate sets, B = sum_m w_m D_m. For
-the union of the candidates, exact distances (the library's, so that the result is the numpy
-search's bit for bit) are taken in the order of those lower bounds until the next bound exceeds the
-k-th exact distance so far, then sorted by (distance, index); when B exceeds the k-th distance the
+smallest projected distance d'_m; a key among none of these candidate sets has d'_m >= D_m (the c-th
+smallest) in every input, so its distance is at least B = sum_m w_m D_m. For the union of the
+candidates, exact distances (the library's, so that the result is the numpy search's bit for bit)
+are taken in the order of their lower bounds sum_m w_m d'_m until the next bound exceeds the k-th
+exact distance so far, then sorted by (distance, index); when B exceeds the k-th distance the
 answer is final, otherwise c grows (up to every key, 8 times more each round, the k-th distance so
-far bounding the rerank). Only a few full keys are read per query (about 22 for 1,500 keys of 2 x
-2048 dimensions, 36 for 100,000, at rank 32). The bounds are lowered slightly for float32 rounding,
-which can only add work, never drop a key. The indexes do not depend on the weights, so one
-`FaissSearch` serves every weighting of a library; faiss runs on one thread (one query at a time).
+far bounding the rerank). Only a few full keys are read per query (17 on average for 1,500 keys of
+2 x 2048 dimensions). The bounds are lowered slightly for float32 rounding, which can only add
+work, never drop a key. The indexes do not depend on the weights, so one `FaissSearch` serves every
+weighting of a library; faiss runs on one thread (one query at a time).
 """
 
 from __future__ import annotations
@@ -112,9 +111,9 @@ def rerank(exact, k: int, rows: np.ndarray, lower: np.ndarray, kth: float = np.i
     return chosen[order], distances[order]
 
 
-# c of the first round (at least 16 k): 64 takes about 0.05 ms less than 256 for 1,500 keys and
-# the same time for 100,000 (benchmarks/policy_speed.py).
-_FIRST_CANDIDATES = 64
+# c of the first round (at least 16 k). 64 answers queries near the library's keys 0.06 ms sooner
+# (1,500 keys), but takes a second round, 2.5 times as long, for one 5 cm off them.
+_FIRST_CANDIDATES = 256
 
 
 class FaissSearch:
@@ -150,31 +149,24 @@ class FaissSearch:
             index, max_norm2 = self._indexes[m]
             # faiss's float32 distances are ||x||^2 + ||q||^2 - 2 x.q: allow for rounding.
             slack = 1e-5 * (float(part @ part) + max_norm2)
-            searches.append((index, part.astype(np.float32)[None], slack, w))
+            searches.append((index, part.astype(np.float32), slack, w, self.projections[m].keys))
         N = self._indexes[active[0][0]][0].ntotal
         c = min(N, max(16 * k, _FIRST_CANDIDATES))
         kth = np.inf
-        w = np.array([w for _, _, _, w in searches])
-        position = np.empty(N, np.int64)  # of a key among the candidates
         while True:
-            found = [index.search(part32, c) for index, part32, _, _ in searches]
-            ids = np.concatenate([i for _, i in found])  # c <= N: no missing results (-1)
-            # The projected distances faiss returned, lowered for its rounding, per input.
-            d2 = np.concatenate([d for d, _ in found])
-            d2 -= np.array([[slack] for _, _, slack, _ in searches], np.float32)
-            d = np.sqrt(np.maximum(d2, 0.0))
-            # Lower bounds of the candidates: in each input, the projected distance where faiss
-            # returned it, else the c-th smallest (the least a key it did not return can be
-            # from the query). That sum over inputs bounds every key outside the candidates too.
-            bound = float(w @ d[:, -1])
-            union = np.zeros(N, dtype=bool)
-            union[ids] = True
+            bound, union = 0.0, np.zeros(N, dtype=bool)
+            for index, part32, slack, w, _ in searches:
+                d2, ids = index.search(part32[None], c)
+                union[ids[0]] = True  # c <= N: no missing results (-1)
+                bound += w * np.sqrt(max(float(d2[0, -1]) - slack, 0.0))
             candidates = np.flatnonzero(union)
-            position[candidates] = np.arange(len(candidates))
-            below = w[:, None] * (d - d[:, -1:])  # where faiss returned the key, <= 0
-            lower = bound + np.bincount(position[ids].reshape(-1), weights=below.reshape(-1),
-                                        minlength=len(candidates))
-            lower = lower * (1.0 - 1e-4) - 1e-4  # a margin well above the float32 rounding
+            # Their lower bounds in float32, lowered by a margin well above its rounding.
+            lower = np.zeros(len(candidates), np.float32)
+            for _, part32, _, w, keys in searches:
+                difference = keys[candidates]
+                difference -= part32
+                lower += np.float32(w) * np.sqrt(np.einsum("ij,ij->i", difference, difference))
+            lower = lower.astype(np.float64) * (1.0 - 1e-4) - 1e-4
             rows, distances = rerank(exact, k, candidates, lower, kth)
             if c >= N or bound * (1.0 - 1e-5) > distances[-1]:
                 return rows, distances
