@@ -509,6 +509,23 @@ def test_slip_frames_show_the_peg_where_it_is_at_the_frame_time(slipping):
             "plant's sampled contact results lag its body poses by one step)")
 
 
+def test_outputs_read_late_in_a_frame_show_that_frame(low_grip_push):
+    """The image and the pressure map are drawn when read, from what the frame kept: read just
+    before the next frame, while the peg slides on, they are the frame's; the next frame's
+    differ."""
+    rig = Rig(LOW_GRIP, contact_approximation=SLIDING)
+    rig.advance_to_frame(PUSH_FRAME)
+    pressure, image, top = _run_push(rig, PUSH_FRAME, low_grip_push, 1)[-1]
+    rig.simulator.AdvanceTo((PUSH_FRAME + 1.9) / rig.config.rate)
+    assert rig.X_PF("peg_top").translation()[0] - top[0] > 1e-3  # slid on by over a millimetre
+    np.testing.assert_array_equal(rig.image(), image)
+    np.testing.assert_array_equal(rig.pressure(), pressure)
+    rig.advance_to_frame(PUSH_FRAME + 2)
+    diff = np.abs(rig.image().astype(float) - image).max(axis=2)
+    assert (diff > 8 * rig.config.noise_std).sum() > 100
+    assert _relative_change(pressure, rig.pressure()) > 0.2
+
+
 def test_slip_under_the_station_solver_keeps_the_patch():
     """The station's own contact settings: a peg sliding in a light grasp stays pressed on the
     pad (the force-limited gripper keeps squeezing), so every frame still shows it."""
