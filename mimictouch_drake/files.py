@@ -34,3 +34,23 @@ def ReadJsonObject(path: Path, error: type[Exception] = ValueError, what: str = 
     if not isinstance(data, dict):
         raise error(f"{path}: expected a JSON object{label}")
     return data
+
+
+def CheckFormat(path, format_found, version_found, *, format: str, versions,
+                error: type[Exception] = ValueError) -> int:
+    """Checks a file's header: `format_found` must be `format` and `version_found` one of
+    `versions` (an int, or several); otherwise raises `error` naming the file, the field, what was
+    expected and what was found. Returns the version. Accepts bytes and numpy scalars as a
+    file's attributes hold them."""
+    if isinstance(format_found, bytes):
+        format_found = format_found.decode(errors="replace")
+    if format_found != format:
+        raise error(f"{path}: format: expected {format!r}, got {format_found!r}")
+    versions = (versions,) if isinstance(versions, int) else tuple(versions)
+    if hasattr(version_found, "item") and getattr(version_found, "shape", None) == ():
+        version_found = version_found.item()
+    if isinstance(version_found, bool) or not isinstance(version_found, int) \
+            or version_found not in versions:
+        raise error(f"{path}: schema_version: expected {' or '.join(map(str, versions))}, got "
+                    f"{version_found!r}")
+    return version_found

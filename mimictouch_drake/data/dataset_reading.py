@@ -9,6 +9,7 @@ import h5py
 import numpy as np
 
 from mimictouch_drake.data.indexed_layout import read_audio, read_tactile
+from mimictouch_drake.files import CheckFormat
 from mimictouch_drake.data.raw_streams import RawStreams
 from mimictouch_drake.data.schema import (ARRAY_FIELDS, ATTR_FIELDS, AUDIO_INDEX, FORMAT, RAW_ARRAYS,
                                           READABLE_VERSIONS, TACTILE_INDEX, DatasetError, read_array,
@@ -24,18 +25,8 @@ def open_dataset(path: Path) -> h5py.File:
     except OSError as e:
         raise DatasetError(f"{path}: not a readable HDF5 dataset (truncated or corrupt?): {e}") from None
     try:
-        fmt = f.attrs.get("format")
-        if isinstance(fmt, bytes):
-            fmt = fmt.decode()
-        if fmt != FORMAT:
-            raise DatasetError(f"{path}: format: expected {FORMAT!r}, got {fmt!r}")
-        version = f.attrs.get("schema_version")
-        if isinstance(version, np.generic):
-            version = version.item()
-        if isinstance(version, bool) or not isinstance(version, int) \
-                or version not in READABLE_VERSIONS:
-            raise DatasetError(f"{path}: schema_version: expected "
-                               f"{' or '.join(map(str, READABLE_VERSIONS))}, got {version!r}")
+        CheckFormat(path, f.attrs.get("format"), f.attrs.get("schema_version"), format=FORMAT,
+                    versions=READABLE_VERSIONS, error=DatasetError)
         if "trajectories" not in f or not isinstance(f["trajectories"], h5py.Group):
             raise DatasetError(f"{path}: trajectories: missing group")
         names = sorted(f["trajectories"].keys())

@@ -31,7 +31,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from mimictouch_drake.files import WriteAtomically
+from mimictouch_drake.files import CheckFormat, WriteAtomically
 from mimictouch_drake.learning.byol import BYOL, BYOLConfig, build_backbone, resize_square, \
     resolve_device, to_float_images
 from mimictouch_drake.learning.byol_a import BYOLA, BYOLAConfig, SpectrogramStats, \
@@ -163,12 +163,11 @@ class Encoders:
         except Exception as e:  # torch raises several types for a truncated or foreign file
             raise EncodersError(f"{path}: not a readable encoders file (truncated or corrupt?): "
                                 f"{type(e).__name__}: {e}") from None
-        if not isinstance(state, dict) or state.get("format") != FORMAT:
-            raise EncodersError(f"{path}: format: expected {FORMAT!r}, got "
-                                f"{state.get('format') if isinstance(state, dict) else type(state).__name__!r}")
-        if state.get("schema_version") != SCHEMA_VERSION:
-            raise EncodersError(f"{path}: schema_version: expected {SCHEMA_VERSION}, got "
-                                f"{state.get('schema_version')!r}")
+        if not isinstance(state, dict):
+            raise EncodersError(f"{path}: expected a dict of the encoders' state, got "
+                                f"{type(state).__name__}")
+        CheckFormat(path, state.get("format"), state.get("schema_version"), format=FORMAT,
+                    versions=SCHEMA_VERSION, error=EncodersError)
         for key in ("profile", "tactile_config", "audio_config", "tactile_state", "audio_state",
                     "audio_mean", "audio_std"):
             if key not in state:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mimictouch_drake.files import WriteAtomically
+from mimictouch_drake.files import CheckFormat, WriteAtomically
 from mimictouch_drake.learning.action_mse import ACTION_SIZE
 from mimictouch_drake.learning.knn_faiss_search import Projection
 from mimictouch_drake.learning.knn_keys import MODALITIES, POSE_SIZE
@@ -71,12 +71,10 @@ def read_library_file(path) -> dict:
         meta = json.loads(need("meta").tobytes().decode())
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise ValueError(f"{path}: meta: not valid JSON ({e})") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise ValueError(f"{path}: format: expected {FORMAT!r}, got "
-                         f"{meta.get('format') if isinstance(meta, dict) else meta!r}")
-    if meta.get("schema_version") != SCHEMA_VERSION:
-        raise ValueError(f"{path}: schema_version: expected {SCHEMA_VERSION}, got "
-                         f"{meta.get('schema_version')!r}")
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path}: meta: expected a JSON object, got {meta!r}")
+    CheckFormat(path, meta.get("format"), meta.get("schema_version"), format=FORMAT,
+                versions=SCHEMA_VERSION)
     for name in _META_FIELDS:
         if name not in meta:
             raise ValueError(f"{path}: meta: {name}: missing")
