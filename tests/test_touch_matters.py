@@ -1,5 +1,6 @@
 """The paper's core claim on the Shift scenario: the kNN policy built from simulated HUMAN tactile
-demonstrations beats open-loop replay of a demonstration, over the same rollout seeds.
+demonstrations beats open-loop replay of a demonstration, over the same rollout seeds; and the
+part of it we do not reproduce yet: that touch and sound are what make it better.
 
 The demonstrations are collected in the nominal setup (the hole where `Default` has it), as the
 paper collects its demonstrations and its open-loop baseline's trajectories; the robot is then
@@ -29,25 +30,53 @@ DEMOS, ROLLOUTS, FIRST_SEED = 6, 4, 0
 # Before the robot's defaults changed (40 N grip, libfranka's stiff default joint impedance) both
 # made 0/8: the grasp's print set the robot's frames apart from the human's, and the stiff arm
 # pressed the peg onto the rim so hard that friction held its bottom while the arm slid on.
+#
+# Touch does not yet add to the pose key, though: the same library with pose only made 7/8 on
+# seeds 0-7 (seeds 0-3: 3/4), touch + pose 6/8, sound + pose 6/8, all three 4/8; with the cpu
+# encoders trained by the full pipeline (20 demos) all three 3/8, pose only 4/8. Following the
+# nearest demo's slide by pose finds the shifted hole as well as the lookup with touch does (the
+# peg drops in when it passes over the hole, and the pose key then picks the demos' insertion).
+POSE_ONLY = (0.0, 0.0, 1.0)
+TOUCH_ADDS_NOTHING = ("the pose key alone does as well on Shift (3/4 on seeds 0-3, 7/8 on 0-7) as "
+                      "with touch and sound (3/4, 4/8); strict, so that a fix shows as XPASS")
 
 
-@pytest.mark.slow
-def test_knn_from_human_demos_beats_open_loop_replay_on_shift(tmp_path, scenario_file):
+@pytest.fixture(scope="module")
+def library(tmp_path_factory, scenario_file):
+    """(library file, demos file, encoders): DEMOS successful human demos on Default."""
+    folder = tmp_path_factory.mktemp("touch_matters")
     nominal = LoadScenario(filename=scenario_file, scenario_name="Default")
-    demos = tmp_path / "demos.h5"
+    demos = folder / "demos.h5"
     Collect("human", nominal, scenario_name="Default", n=DEMOS, seed=0, out=demos,
             usable_only=True, progress=False)
     good = [t for t in read_dataset(demos, load_raw=False) if t.outcome == "success"]
     assert len(good) == DEMOS
     encoders = Encoders.random(profile="cpu", seed=0)
-    library = tmp_path / "library.npz"
-    DemoLibrary.build(good, encoders).save(library)
+    path = folder / "library.npz"
+    DemoLibrary.build(good, encoders).save(path)
+    return path, demos, encoders
 
+
+def _evaluate(scenario_file, spec):
     shift = LoadScenario(filename=scenario_file, scenario_name="Shift")
-    knn = Evaluate(shift, PolicySpec("knn", library=str(library), encoders=encoders.identity),
-                   n=ROLLOUTS, seed=FIRST_SEED, processes=2, progress=False)
-    replay = Evaluate(shift, PolicySpec("openloop", demo=str(demos), demo_index=0),
-                      n=ROLLOUTS, seed=FIRST_SEED, processes=2, progress=False)
-    print("knn", knn.summary(), [o.reason for o in knn.outcomes])
-    print("openloop", replay.summary(), [o.reason for o in replay.outcomes])
+    evaluation = Evaluate(shift, spec, n=ROLLOUTS, seed=FIRST_SEED, processes=2, progress=False)
+    print(spec.kind, spec.weights, evaluation.summary(), [o.reason for o in evaluation.outcomes])
+    return evaluation
+
+
+@pytest.mark.slow
+def test_knn_from_human_demos_beats_open_loop_replay_on_shift(library, scenario_file):
+    path, demos, encoders = library
+    knn = _evaluate(scenario_file, PolicySpec("knn", library=str(path), encoders=encoders.identity))
+    replay = _evaluate(scenario_file, PolicySpec("openloop", demo=str(demos), demo_index=0))
     assert knn.successes > replay.successes
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=TOUCH_ADDS_NOTHING)
+def test_touch_and_sound_beat_the_pose_key_alone_on_shift(library, scenario_file):
+    path, _, encoders = library
+    full = _evaluate(scenario_file, PolicySpec("knn", library=str(path), encoders=encoders.identity))
+    pose = _evaluate(scenario_file, PolicySpec("knn", library=str(path), encoders=encoders.identity,
+                                               weights=POSE_ONLY))
+    assert full.successes > pose.successes
