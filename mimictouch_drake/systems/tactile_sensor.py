@@ -124,8 +124,12 @@ class TactileSensor(LeafSystem):
         contact results and pad pose X_WP; `frame_index` seeds its noise. The image is drawn into
         `out` when given."""
         surfaces, force = self._Contact(contact_results, X_WP)
-        polygons = ProjectContact(list(map(SurfaceFaces, surfaces)), X_WP, self._grid)
+        polygons = self._Polygons(surfaces, X_WP)
         return self._Image(polygons, frame_index, out), polygons, force
+
+    def _Polygons(self, surfaces, X_WP):
+        """The contact surfaces' faces, projected onto the pad's pixel grid."""
+        return ProjectContact(list(map(SurfaceFaces, surfaces)), X_WP, self._grid)
 
     def _Contact(self, contact_results, X_WP):
         """(copies of the contact surfaces touching the pad, [normal, shear_x, shear_y])."""
@@ -157,7 +161,7 @@ class TactileSensor(LeafSystem):
 
     def _calc_polygons(self, context, value):
         surfaces, X_WP = context.get_abstract_state(self._frame_contact).get_value()
-        value.set_value(ProjectContact(list(map(SurfaceFaces, surfaces)), X_WP, self._grid))
+        value.set_value(self._Polygons(surfaces, X_WP))
 
     def _calc_image(self, context, output):
         frame_index = int(context.get_discrete_state(self._frame).get_value()[0])
