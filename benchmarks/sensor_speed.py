@@ -11,9 +11,11 @@ run of each counts; the same ratio in CPU time of the simulating thread is print
 a busy machine disturbs less than wall time.
 
 The scripted insertion does not look at the sensors, and the tactile image is drawn only when
-its output is read (as a Drake camera renders on demand); so a third station runs alongside,
-with the SensorLogger reading the image and the audio every 1/15 s and the pose at 60 Hz, as
-data collection does: its figures (`logging_*`) include the drawing of every frame.
+its output is read (as a Drake camera renders on demand); so two more stations run alongside:
+one whose tactile image and audio window are read every 1/15 s, as the closed-loop controller
+reads them (`reading_*`: the sensors' cost with every frame drawn), and one with the
+SensorLogger reading the image and the audio chunk every 1/15 s and the pose at 60 Hz, as data
+collection does (`logging_*`: that, plus the logger's own cost).
 """
 
 from __future__ import annotations
@@ -40,12 +42,35 @@ def _best_ms(f, number: int) -> float:
 
 def _timed_run(scenario, duration: float, station: str) -> tuple[float, float]:
     """(wall s, CPU s of this thread) of one episode of `duration` simulated seconds of the
-    `station`: "bare", "sensors" or "logging" (the sensors, read by the SensorLogger)."""
+    `station`: "bare", "sensors", "reading" (the sensors, their frames read at the frame rate) or
+    "logging" (the sensors, read by the SensorLogger)."""
     episode = InsertionEpisode(scenario, sensors=station != "bare",
                                log_sensors=station == "logging")
     cpu = time.thread_time()
-    wall = episode.run(duration=duration).wall_time_s
+    if station == "reading":
+        wall = _run_reading(episode, duration)
+    else:
+        wall = episode.run(duration=duration).wall_time_s
     return wall, time.thread_time() - cpu
+
+
+def _run_reading(episode: InsertionEpisode, duration: float) -> float:
+    """Runs `episode` for `duration` s as `InsertionEpisode.run` does (judging the outcome every
+    frame), reading the tactile image and the audio window after every frame as a policy does;
+    returns the wall time."""
+    station = episode.diagram.GetSubsystemByName("station")
+    station_context = station.GetMyContextFromRoot(episode.context)
+    ports = [station.GetOutputPort(name) for name in ("tactile.image", "audio.window")]
+    period = 1.0 / episode.scenario.tactile.rate
+    start = time.perf_counter()
+    episode.simulator.Initialize()
+    frames = round(duration / period)
+    for k in range(1, frames + 1):
+        episode.simulator.AdvanceTo(k * period)
+        for port in ports:
+            port.Eval(station_context)
+        episode.outcome()
+    return time.perf_counter() - start
 
 
 def main() -> None:
@@ -76,7 +101,7 @@ def main() -> None:
     state.SetFrom(synthesizer_context.get_discrete_state())
     audio_ms = _best_ms(lambda: synthesizer.Synthesize(synthesizer_context, state), 200)
 
-    stations = ("bare", "sensors", "logging")
+    stations = ("bare", "sensors", "reading", "logging")
     runs = {station: [] for station in stations}
     for _ in range(args.repeats):
         for station in stations:
@@ -92,6 +117,10 @@ def main() -> None:
                "sensors_over_bare": round(rtf["sensors"] / rtf["bare"], 3),
                "cpu_s_bare": round(cpu["bare"], 3), "cpu_s_with_sensors": round(cpu["sensors"], 3),
                "cpu_sensors_over_bare": round(cpu["bare"] / cpu["sensors"], 3),
+               "realtime_factor_reading": round(rtf["reading"], 3),
+               "reading_over_bare": round(rtf["reading"] / rtf["bare"], 3),
+               "cpu_s_reading": round(cpu["reading"], 3),
+               "cpu_reading_over_bare": round(cpu["bare"] / cpu["reading"], 3),
                "realtime_factor_logging": round(rtf["logging"], 3),
                "logging_over_bare": round(rtf["logging"] / rtf["bare"], 3),
                "cpu_s_logging": round(cpu["logging"], 3),
@@ -106,6 +135,9 @@ def main() -> None:
               f"{rtf['bare']:.2f}x, with sensors {rtf['sensors']:.2f}x, ratio "
               f"{figures['sensors_over_bare']:.2f}  (target >= 0.9); in CPU time "
               f"{figures['cpu_sensors_over_bare']:.2f}")
+        print(f"  with every frame read: {rtf['reading']:.2f}x, ratio "
+              f"{figures['reading_over_bare']:.2f}; in CPU time "
+              f"{figures['cpu_reading_over_bare']:.2f}")
         print(f"  with the sensors logged every frame: {rtf['logging']:.2f}x, ratio "
               f"{figures['logging_over_bare']:.2f}; in CPU time "
               f"{figures['cpu_logging_over_bare']:.2f}; load average {os.getloadavg()[0]:.1f}")

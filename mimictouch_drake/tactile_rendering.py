@@ -204,7 +204,8 @@ class NoiseBank:
     frame: a few fields somewhat larger than the image are drawn once, and each frame takes a
     window of one at an offset drawn by a per-frame generator (the same seed and frame index
     always give the same noise). The fields hold the noise rounded to whole levels (the image
-    is whole levels too) in small integers, so a frame reads little memory."""
+    is whole levels too) as two uint8 parts, what it adds and what it takes away (one of them
+    is zero at each pixel), so that a frame adds it with two saturating byte operations."""
 
     FIELDS = 4
     MARGIN = 64
@@ -215,30 +216,30 @@ class NoiseBank:
         self._shape = (h, w)
         noise = std * rng.standard_normal((self.FIELDS, h + self.MARGIN, w + self.MARGIN, c),
                                           dtype=np.float32)
-        dtype = np.int8 if 8 * std < np.iinfo(np.int8).max else np.int16
-        limit = np.iinfo(dtype).max
-        self._fields = np.clip(np.rint(noise), -limit, limit).astype(dtype)
+        levels = np.clip(np.rint(noise), -255, 255)  # more than 255 levels saturates any pixel
+        self._raise = np.maximum(levels, 0).astype(np.uint8)
+        self._lower = np.maximum(-levels, 0).astype(np.uint8)
 
-    def Sample(self, rng: np.random.Generator) -> np.ndarray:
+    def Sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """(what the frame's noise adds, what it takes away): uint8 (H, W, 3) views."""
         k, dy, dx = rng.integers(0, [self.FIELDS, self.MARGIN, self.MARGIN])
         h, w = self._shape
-        return self._fields[k, dy:dy + h, dx:dx + w]
+        window = (k, slice(dy, dy + h), slice(dx, dx + w))
+        return self._raise[window], self._lower[window]
 
 
 class GelShader:
     """Shades one sensor's frames: the background, shaded by the pressed gel's normals, plus noise.
 
     The shading is computed on the indentation's (coarser) grid and brought to full resolution
-    only over the rows it changes; elsewhere a frame is the background plus the noise, added in
-    small integers. A frame allocates no full-size float arrays and reads little memory (on a
-    busy machine the cost of a frame is mostly memory traffic).
+    only over the rows it changes; the noise is added to the background in bytes. A frame
+    allocates no full-size float arrays and reads little memory (in a running simulation the
+    cost of a frame is mostly memory traffic).
     """
 
     def __init__(self, background: np.ndarray, pixel_size: float, optics: GelOptics):
         """`background`: the image of the unpressed gel, uint8 (H, W, 3)."""
         self._background = background
-        self._background16 = background.astype(np.int16)
-        self._sum = np.empty(background.shape, np.int16)
         self._shading = np.empty(background.shape, np.float32)
         self._pixel_size = pixel_size
         self._optics = optics
@@ -263,7 +264,7 @@ class GelShader:
         nz = 1.0 / np.sqrt(d_rows * d_rows + d_cols * d_cols + 1.0)
         return cv2.transform(cv2.merge([d_cols * nz, d_rows * nz, nz]), self._to_delta)
 
-    def Shade(self, indentation: np.ndarray, noise: np.ndarray | None = None,
+    def Shade(self, indentation: np.ndarray, noise: tuple | None = None,
               out: np.ndarray | None = None) -> np.ndarray:
         """The uint8 image (written into `out` when given) for `indentation` (m), on the pad's
         grid or on a grid coarsened by a whole factor (the gel spreads an indentation over several
@@ -272,29 +273,26 @@ class GelShader:
         height, width = self._background.shape[:2]
         if out is None:
             out = np.empty(self._background.shape, np.uint8)
-        base = self._background
-        if noise is not None:
-            base = np.add(self._background16, noise, out=self._sum)
-        r0 = r1 = 0  # the full-resolution rows the shading changes
-        if np.any(indentation > 0):
-            delta = self._Delta(indentation)
-            step = height // delta.shape[0]
-            changed = np.flatnonzero(delta.any(axis=(1, 2)))
-            if len(changed) and step * delta.shape[0] == height and step * delta.shape[1] == width:
-                # Coarse rows a..b-1 (one zero row of margin each side) resize exactly to
-                # full-resolution rows step*a..step*b-1, as the whole image would.
-                a, b = max(changed[0] - 1, 0), min(changed[-1] + 2, delta.shape[0])
-                r0, r1 = step * a, step * b
-                delta = delta[a:b]
-            elif len(changed):
-                r0, r1 = 0, height
-            if r1 > r0:
-                shading = self._shading[r0:r1]
-                cv2.resize(delta, (width, r1 - r0), dst=shading, interpolation=cv2.INTER_LINEAR)
-                cv2.add(shading, base[r0:r1], dst=out[r0:r1], dtype=cv2.CV_8U)
-        for rows in (slice(0, r0), slice(r1, height)):
-            if base is self._background:
-                np.copyto(out[rows], base[rows])
-            else:
-                np.clip(base[rows], 0, 255, out=out[rows], casting="unsafe")
+        if noise is None:
+            np.copyto(out, self._background)
+        else:
+            cv2.add(self._background, noise[0], dst=out)
+            cv2.subtract(out, noise[1], dst=out)
+        if not np.any(indentation > 0):
+            return out
+        delta = self._Delta(indentation)
+        step = height // delta.shape[0]
+        changed = np.flatnonzero(delta.any(axis=(1, 2)))
+        if not len(changed):
+            return out
+        r0, r1 = 0, height
+        if step * delta.shape[0] == height and step * delta.shape[1] == width:
+            # Coarse rows a..b-1 (one zero row of margin each side) resize exactly to
+            # full-resolution rows step*a..step*b-1, as the whole image would.
+            a, b = max(changed[0] - 1, 0), min(changed[-1] + 2, delta.shape[0])
+            r0, r1 = step * a, step * b
+            delta = delta[a:b]
+        shading = self._shading[r0:r1]
+        cv2.resize(delta, (width, r1 - r0), dst=shading, interpolation=cv2.INTER_LINEAR)
+        cv2.add(shading, out[r0:r1], dst=out[r0:r1], dtype=cv2.CV_8U)
         return out
