@@ -140,8 +140,9 @@ class InsertionEpisode:
             hole_radius=self._info.hole_radius, success_depth=self.scenario.fixture.success_depth,
             actions=int(count), max_actions=self.scenario.controller.max_actions)
 
-    def run(self, *, duration: float | None = None) -> EpisodeResult:
-        """Runs until success or `max_actions` (or for `duration` seconds when given)."""
+    def run(self, *, duration: float | None = None, on_step=None) -> EpisodeResult:
+        """Runs until success or `max_actions` (or for `duration` seconds when given), one policy
+        period at a time; `on_step()`, when given, is called after each period."""
         c = self.scenario.controller
         period = 1.0 / c.policy_rate
         t_end = duration if duration is not None else (c.max_actions + 1) * period
@@ -150,6 +151,8 @@ class InsertionEpisode:
         outcome = self.outcome()
         while self.context.get_time() < t_end - 1e-9:
             self.simulator.AdvanceTo(min(self.context.get_time() + period, t_end))
+            if on_step is not None:
+                on_step()
             outcome = self.outcome()
             if outcome.success and duration is None:
                 break

@@ -19,6 +19,7 @@ import pytest
 from mimictouch_drake.data.dataset import read_dataset
 from mimictouch_drake.demos.collect import Collect
 from mimictouch_drake.eval.rollouts import Evaluate, PolicySpec
+from mimictouch_drake.eval.serial_plot import TrendCorrelation
 from mimictouch_drake.learning.encoders import Encoders
 from mimictouch_drake.learning.knn import DemoLibrary
 from mimictouch_drake.scenario import LoadScenario
@@ -64,19 +65,41 @@ def _evaluate(scenario_file, spec):
     return evaluation
 
 
+@pytest.fixture(scope="module")
+def knn_on_shift(library, scenario_file):
+    """The kNN policy (touch, sound and pose) on Shift, seeds FIRST_SEED ..: one evaluation that
+    the tests below share."""
+    path, _, encoders = library
+    return _evaluate(scenario_file, PolicySpec("knn", library=str(path),
+                                               encoders=encoders.identity))
+
+
 @pytest.mark.slow
-def test_knn_from_human_demos_beats_open_loop_replay_on_shift(library, scenario_file):
-    path, demos, encoders = library
-    knn = _evaluate(scenario_file, PolicySpec("knn", library=str(path), encoders=encoders.identity))
+def test_knn_from_human_demos_beats_open_loop_replay_on_shift(library, knn_on_shift,
+                                                             scenario_file):
+    _, demos, _ = library
     replay = _evaluate(scenario_file, PolicySpec("openloop", demo=str(demos), demo_index=0))
-    assert knn.successes > replay.successes
+    assert knn_on_shift.successes > replay.successes
+
+
+@pytest.mark.slow
+def test_successful_rollouts_follow_the_demos_in_order(knn_on_shift):
+    """The paper's action serial numbers: policies from human demos climb through their demos'
+    steps (a linear trend). Each success here records one serial per policy step, and ranks them
+    against the step with a Spearman correlation above 0.7 (measured 0.96 and 0.85 for seeds 0
+    and 2)."""
+    successes = [o for o in knn_on_shift.outcomes if o.success]
+    assert successes
+    for outcome in successes:
+        assert len(outcome.serials) >= outcome.actions - 1
+        assert min(outcome.serials) >= 0
+        assert TrendCorrelation(outcome.serials) > 0.7, outcome.serials
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=TOUCH_ADDS_NOTHING)
-def test_touch_and_sound_beat_the_pose_key_alone_on_shift(library, scenario_file):
+def test_touch_and_sound_beat_the_pose_key_alone_on_shift(library, knn_on_shift, scenario_file):
     path, _, encoders = library
-    full = _evaluate(scenario_file, PolicySpec("knn", library=str(path), encoders=encoders.identity))
     pose = _evaluate(scenario_file, PolicySpec("knn", library=str(path), encoders=encoders.identity,
                                                weights=POSE_ONLY))
-    assert full.successes > pose.successes
+    assert knn_on_shift.successes > pose.successes

@@ -109,6 +109,22 @@ def _picture(scenario, spec, seed: int, out: Path) -> str:
         return "diagram.dot"
 
 
+def _serials(evaluation, out: Path) -> dict | None:
+    """The action-serial-number plot of the successful kNN rollouts (None without a success) and
+    each one's trend (Spearman correlation of serial number with step)."""
+    import numpy as np
+
+    from mimictouch_drake.eval.serial_plot import TrendCorrelation, WriteSerialPlot
+
+    sequences = [o.serials for o in evaluation.outcomes if o.success and o.serials]
+    if not sequences:
+        return None
+    WriteSerialPlot(sequences, out / "action_serials.png", title="kNN from human demos")
+    return {"plot": "action_serials.png",
+            "trend_correlations": [None if np.isnan(c) else round(c, 3)
+                                   for c in map(TrendCorrelation, sequences)]}
+
+
 def RunPipeline(scenario: Scenario, *, scenario_name: str, out, quick: bool = False,
                 seed: int = 0, processes: int | None = None) -> PipelineResult:
     from mimictouch_drake.data.dataset import read_successful
@@ -144,12 +160,14 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out, quick: bool = Fa
                                      processes=processes, csv_path=out / f"rollouts_{name}.csv")
         stage(f"rollouts_{name}")
     picture = _picture(scenario, specs["knn"], seed, out)
+    serials = _serials(evaluations["knn"], out)
     result.numbers = {
         "scenario": scenario_name, "quick": quick, "demos": demos,
         "library": {"keys": len(library), "trajectories": library.num_trajectories,
                     "k": library.k, "encoders": library.encoders_identity},
         "offline_mse": mse,
-        "rollouts": {name: e.summary() for name, e in evaluations.items()}, "picture": picture}
+        "rollouts": {name: e.summary() for name, e in evaluations.items()}, "picture": picture,
+        "action_serials": serials}
     stage("report")
     WriteAtomically(out / "report.md", PipelineReport(result).encode())
     WriteAtomically(out / "report.json", json.dumps(
@@ -181,6 +199,15 @@ def PipelineReport(result: PipelineResult) -> str:
     lines += ["", "Wall time per stage (s): " + ", ".join(
         f"{k} {v:.0f}" for k, v in result.stage_times_s.items())
         + (f"; reused from an earlier run: {', '.join(result.skipped)}" if result.skipped else ""),
-        "", "Every rollout: `rollouts_knn.csv`, `rollouts_openloop.csv`.", "",
+        "", "Every rollout: `rollouts_knn.csv`, `rollouts_openloop.csv`.", ""]
+    serials = n.get("action_serials")
+    if serials:
+        lines += ["Action serial numbers of the successful kNN rollouts (which step of its "
+                  "demonstration each chosen action was; a steady climb means the policy follows "
+                  "the demonstrations in order). Trend per rollout (Spearman correlation with the "
+                  "step): " + ", ".join("n/a" if c is None else f"{c:.2f}"
+                                       for c in serials["trend_correlations"]) + ".",
+                  "", f"![Action serial numbers]({serials['plot']})", ""]
+    lines += [
         f"![The insertion diagram: station, controller, kNN policy]({n['picture']})", ""]
     return "\n".join(lines)

@@ -92,6 +92,9 @@ class RolloutOutcome:
     actions: int
     reason: str
     wall_time_s: float = field(default=0.0, compare=False)
+    # The kNN policy's nearest neighbour at each of its steps: that action's serial number in
+    # its demonstration (the paper's action serial numbers); empty for other policies.
+    serials: tuple[int, ...] = ()
 
 
 def FailureReason(outcome, *, hole_radius: float, success_depth: float, max_actions: int) -> str:
@@ -170,14 +173,23 @@ def RunRollout(scenario: Scenario, spec: PolicySpec, seed: int, *, meshcat=None)
 
     s = RolloutScenario(scenario, seed)
     episode = InsertionEpisode(s, policy=MakePolicy(spec, s), meshcat=meshcat)
-    result = episode.run()
+    policy = episode.diagram.GetSubsystemByName("controller").GetSubsystemByName("policy")
+    serials = []
+    on_step = None
+    if policy.HasOutputPort("neighbor_serials"):
+        port, context = policy.GetOutputPort("neighbor_serials"), policy.GetMyContextFromRoot(
+            episode.context)
+        # After each period the port holds the choice of the step at its start.
+        on_step = lambda: serials.append(int(port.Eval(context)[0]))  # noqa: E731
+    result = episode.run(on_step=on_step)
     o = result.outcome
     reason = FailureReason(o, hole_radius=FIXTURES[s.fixture.name].hole_radius,
                            success_depth=s.fixture.success_depth,
                            max_actions=s.controller.max_actions)
     return RolloutOutcome(seed=int(seed), success=o.success, peg_depth_m=o.peg_depth_m,
                           lateral_offset_m=o.lateral_offset_m, in_grasp=o.in_grasp,
-                          actions=o.actions, reason=reason, wall_time_s=result.wall_time_s)
+                          actions=o.actions, reason=reason, wall_time_s=result.wall_time_s,
+                          serials=tuple(serials))
 
 
 def _worker_init() -> None:
@@ -222,7 +234,7 @@ class Evaluation:
         writer = csv.DictWriter(out, fieldnames=[f.name for f in fields(RolloutOutcome)])
         writer.writeheader()
         for o in self.outcomes:
-            writer.writerow(asdict(o))
+            writer.writerow({**asdict(o), "serials": " ".join(map(str, o.serials))})
         return out.getvalue()
 
 
