@@ -52,7 +52,9 @@ def WriteSerialPlot(sequences, path, *, title: str = "kNN policy") -> Path:
     steps, mean, std, count = SerialStatistics(sequences)
     figure = Figure(figsize=(6, 4), dpi=100)
     axes = figure.add_subplot()
-    axes.plot(steps, mean, color="C0", label=f"mean over {int(count[0])} successful rollouts")
+    n = int(count[0])
+    axes.plot(steps, mean, color="C0",
+              label=f"mean over {n} successful rollout{'' if n == 1 else 's'}")
     axes.fill_between(steps, mean - std, mean + std, color="C0", alpha=0.25, label="+-1 std")
     axes.set_xlabel("rollout step (15 Hz)")
     axes.set_ylabel("action serial number in its demonstration")
