@@ -55,22 +55,17 @@ def _timed_run(scenario, duration: float, station: str) -> tuple[float, float]:
 
 
 def _run_reading(episode: InsertionEpisode, duration: float) -> float:
-    """Runs `episode` for `duration` s as `InsertionEpisode.run` does (judging the outcome every
-    frame), reading the tactile image and the audio window after every frame as a policy does;
-    returns the wall time."""
+    """Runs `episode` for `duration` s, reading the tactile image and the audio window after
+    every policy period (the frame period) as a policy does; returns the wall time."""
     station = episode.diagram.GetSubsystemByName("station")
     station_context = station.GetMyContextFromRoot(episode.context)
     ports = [station.GetOutputPort(name) for name in ("tactile.image", "audio.window")]
-    period = 1.0 / episode.scenario.tactile.rate
-    start = time.perf_counter()
-    episode.simulator.Initialize()
-    frames = round(duration / period)
-    for k in range(1, frames + 1):
-        episode.simulator.AdvanceTo(k * period)
+
+    def read():
         for port in ports:
             port.Eval(station_context)
-        episode.outcome()
-    return time.perf_counter() - start
+
+    return episode.run(duration=duration, on_step=read).wall_time_s
 
 
 def main() -> None:
