@@ -199,33 +199,58 @@ class GelOptics:
         return np.clip(np.round(image), 0, 255).astype(np.uint8)
 
 
+_MASK64 = (1 << 64) - 1
+
+
+def FrameHash(seed: int, index: int) -> int:
+    """A 64-bit hash of (seed, index) (SplitMix64's finalizer): cheap, seeded per-frame randomness
+    where creating a numpy Generator per frame would cost more than the frame's use of it."""
+    z = (seed * 0x9E3779B97F4A7C15 + (index + 1) * 0xD1B54A32D192ED03) & _MASK64
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK64
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK64
+    return z ^ (z >> 31)
+
+
 class NoiseBank:
     """Seeded Gaussian pixel noise of standard deviation `std` (intensity levels), cheap per
-    frame: a few fields somewhat larger than the image are drawn once, and each frame takes a
-    window of one at an offset drawn by a per-frame generator (the same seed and frame index
-    always give the same noise). The fields hold the noise rounded to whole levels (the image
-    is whole levels too) as two uint8 parts, what it adds and what it takes away (one of them
-    is zero at each pixel), so that a frame adds it with two saturating byte operations."""
+    frame: one field larger than the image is drawn once, and each frame takes a window of it at
+    an offset hashed from the seed and the frame index (the same seed and frame index always give
+    the same noise; there are MARGIN^2 windows). The field holds the noise rounded to whole
+    levels (the image is whole levels too) as two uint8 parts, what it adds and what it takes
+    away (one of them is zero at each pixel), so that a frame adds it with two saturating byte
+    operations; one field keeps the memory a frame reads from small (under 1 MB)."""
 
-    FIELDS = 4
-    MARGIN = 64
+    MARGIN = 96
 
     def __init__(self, shape, seed: int, std: float = 1.0):
         h, w, c = shape
-        rng = np.random.default_rng([seed, 0x401])
+        self._seed = int(seed)
         self._shape = (h, w)
-        noise = std * rng.standard_normal((self.FIELDS, h + self.MARGIN, w + self.MARGIN, c),
-                                          dtype=np.float32)
+        rng = np.random.default_rng([seed, 0x401])
+        noise = std * rng.standard_normal((h + self.MARGIN, w + self.MARGIN, c), dtype=np.float32)
         levels = np.clip(np.rint(noise), -255, 255)  # more than 255 levels saturates any pixel
         self._raise = np.maximum(levels, 0).astype(np.uint8)
         self._lower = np.maximum(-levels, 0).astype(np.uint8)
 
-    def Sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """(what the frame's noise adds, what it takes away): uint8 (H, W, 3) views."""
-        k, dy, dx = rng.integers(0, [self.FIELDS, self.MARGIN, self.MARGIN])
+    def Sample(self, frame_index: int) -> tuple[np.ndarray, np.ndarray]:
+        """(what frame `frame_index`'s noise adds, what it takes away): uint8 (H, W, 3) views."""
+        offset = FrameHash(self._seed, frame_index)
+        dy, dx = offset % self.MARGIN, (offset >> 32) % self.MARGIN
         h, w = self._shape
-        window = (k, slice(dy, dy + h), slice(dx, dx + w))
+        window = (slice(dy, dy + h), slice(dx, dx + w))
         return self._raise[window], self._lower[window]
+
+
+def _Derivative(field: np.ndarray, axis: int, spacing: float) -> np.ndarray:
+    """np.gradient(field, spacing, axis=axis) of a float32 2-D field: central differences inside,
+    one-sided at the edges (OpenCV's [-1, 0, 1] kernel, the edge rows or columns doubled)."""
+    d = cv2.Sobel(field, cv2.CV_32F, 1 - axis, axis, ksize=1, scale=0.5 / spacing,
+                  borderType=cv2.BORDER_REPLICATE)
+    if axis:
+        d[[0, -1]] *= 2
+    else:
+        d[:, [0, -1]] *= 2
+    return d
 
 
 class GelShader:
@@ -234,7 +259,7 @@ class GelShader:
     The shading is computed on the indentation's (coarser) grid and brought to full resolution
     only over the rows it changes; the noise is added to the background in bytes. A frame
     allocates no full-size float arrays and reads little memory (in a running simulation the
-    cost of a frame is mostly memory traffic).
+    cost of a frame is mostly memory traffic and cold caches).
     """
 
     def __init__(self, background: np.ndarray, pixel_size: float, optics: GelOptics):
@@ -260,9 +285,15 @@ class GelShader:
         spread = cv2.GaussianBlur(indentation, (0, 0), sigma) if sigma > 0 else indentation
         # The gel's surface is at height -spread; its unit normal is
         # (-dh/dx, -dh/dy, 1) nz = (d_cols, -d_rows, 1) nz of the spread indentation.
-        d_rows, d_cols = np.gradient(spread, spacing)
-        nz = 1.0 / np.sqrt(d_rows * d_rows + d_cols * d_cols + 1.0)
-        return cv2.transform(cv2.merge([d_cols * nz, d_rows * nz, nz]), self._to_delta)
+        d_rows, d_cols = _Derivative(spread, 1, spacing), _Derivative(spread, 0, spacing)
+        nz = d_rows * d_rows
+        nz += d_cols * d_cols
+        nz += 1.0
+        np.sqrt(nz, out=nz)
+        np.reciprocal(nz, out=nz)
+        d_rows *= nz
+        d_cols *= nz
+        return cv2.transform(cv2.merge([d_cols, d_rows, nz]), self._to_delta)
 
     def Shade(self, indentation: np.ndarray, noise: tuple | None = None,
               out: np.ndarray | None = None) -> np.ndarray:
@@ -278,7 +309,7 @@ class GelShader:
         else:
             cv2.add(self._background, noise[0], dst=out)
             cv2.subtract(out, noise[1], dst=out)
-        if not np.any(indentation > 0):
+        if not indentation.any():
             return out
         delta = self._Delta(indentation)
         step = height // delta.shape[0]

@@ -30,6 +30,7 @@ from mimictouch_drake.panda import HAND_URDF, X_EP, X_HE, GraspFingerPosition
 from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.systems.gripper_driver import GripperDriver
 from mimictouch_drake.systems.tactile_sensor import TactileSensor, TactileSensorConfig
+from mimictouch_drake.tactile_rendering import NoiseBank
 
 PEG_SDF = MODELS_DIR / "pegs" / "peg.sdf"
 PAD_BODY = "panda_leftfinger"
@@ -211,6 +212,23 @@ def test_no_contact_gives_the_background_within_noise_and_zero_pressure():
         assert abs(diff.mean()) < 0.05 * sigma
         # The noise is there, at about the configured level (integer rounding adds 1/12).
         assert np.sqrt(sigma**2 + 1 / 12) == pytest.approx(diff.std(), rel=0.1)
+
+
+def test_the_pixel_noise_is_seeded_and_new_every_frame():
+    shape = (240, 320, 3)
+
+    def noise(bank, frame):
+        raise_, lower = bank.Sample(frame)
+        return raise_.astype(int) - lower
+
+    bank = NoiseBank(shape, seed=3, std=2.0)
+    np.testing.assert_array_equal(noise(bank, 7), noise(NoiseBank(shape, seed=3, std=2.0), 7))
+    # Another frame or another seed: noise as different as independent noise would be.
+    for other in (noise(bank, 8), noise(NoiseBank(shape, seed=4, std=2.0), 7)):
+        assert np.mean(other != noise(bank, 7)) > 0.5
+    # Over many frames the noise averages out pixel by pixel: the windows do not repeat.
+    mean = np.mean([noise(bank, k) for k in range(64)], axis=0)
+    assert mean.std() < 2.0 / np.sqrt(64) * 1.3
 
 
 def test_no_contact_without_noise_is_exactly_the_background():

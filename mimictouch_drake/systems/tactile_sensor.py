@@ -155,7 +155,7 @@ class TactileSensor(LeafSystem):
         image = out if out is not None else ImageRgb8U(c.width, c.height)
         noise = None
         if self._noise is not None:
-            noise = self._noise.Sample(np.random.default_rng([c.seed, frame_index]))
+            noise = self._noise.Sample(frame_index)
         self._shader.Shade(indentation, noise, out=image.mutable_data)
         return image
 
