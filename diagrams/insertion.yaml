@@ -6,9 +6,19 @@
 Default:
   fixture: {name: hole, translation: [0.55, 0.0, 0.05]}
 
-# The hole shifted 8 mm along +x (the paper shifts 0.8 cm in +/-x and +/-y).
+# The hole shifted 8 mm: the paper shifts it 0.8 cm in each of +x, -x, +y and -y. `Shift` is
+# the +x case; the demos approach the hole from -x.
 Shift:
   fixture: {name: hole, translation: [0.558, 0.0, 0.05]}
+
+ShiftMinusX:
+  fixture: {name: hole, translation: [0.542, 0.0, 0.05]}
+
+ShiftPlusY:
+  fixture: {name: hole, translation: [0.55, 0.008, 0.05]}
+
+ShiftMinusY:
+  fixture: {name: hole, translation: [0.55, -0.008, 0.05]}
 
 # The hole tilted 10 and 20 degrees about the y axis (the paper tilts in +/-x).
 Tilt10:

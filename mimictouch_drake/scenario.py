@@ -45,6 +45,9 @@ FIXTURES: dict[str, FixtureInfo] = {
 }
 
 PEGS = ("cylinder", "threaded")
+# The paper's Shift setting moves the hole 8 mm in each of four directions; these are the named
+# scenarios of diagrams/insertion.yaml for them (`Shift` is the +x case).
+SHIFT_SCENARIOS = {"+x": "Shift", "-x": "ShiftMinusX", "+y": "ShiftPlusY", "-y": "ShiftMinusY"}
 
 
 def _require(condition: bool, name: str, message: str) -> None:

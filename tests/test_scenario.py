@@ -10,11 +10,13 @@ from mimictouch_drake.actions import ApplyDeltaPose, DeltaPoseBetween
 from mimictouch_drake.scenario import FIXTURES, LoadScenario, Scenario, ScenarioError
 from mimictouch_drake.station import FixturePose, StartPose
 
-SCENARIO_NAMES = ["Default", "Shift", "Tilt10", "Tilt20", "TwoStage", "Rigid", "Soft", "Assembly"]
+SHIFTS = {"Shift": [0.008, 0, 0], "ShiftMinusX": [-0.008, 0, 0], "ShiftPlusY": [0, 0.008, 0],
+          "ShiftMinusY": [0, -0.008, 0]}
+SCENARIO_NAMES = ["Default", *SHIFTS, "Tilt10", "Tilt20", "TwoStage", "Rigid", "Soft", "Assembly"]
 
 # What the paper's generalization settings ask of each named scenario: fixture and peg.
 EXPECTED_FIXTURE = {
-    "Default": ("hole", "cylinder"), "Shift": ("hole", "cylinder"),
+    "Default": ("hole", "cylinder"), **{name: ("hole", "cylinder") for name in SHIFTS},
     "Tilt10": ("hole", "cylinder"), "Tilt20": ("hole", "cylinder"),
     "TwoStage": ("two_stage", "cylinder"), "Rigid": ("packing_rigid", "cylinder"),
     "Soft": ("packing_soft", "cylinder"), "Assembly": ("threaded_hole", "threaded"),
@@ -46,10 +48,11 @@ def test_yaml_file_names_exactly_the_paper_scenarios(scenario_file):
     assert sorted(yaml_load(filename=str(scenario_file))) == sorted(SCENARIO_NAMES)
 
 
-def test_shift_moves_the_hole_8mm_along_x(scenario_file):
+@pytest.mark.parametrize("name", SHIFTS)
+def test_the_shifts_move_the_hole_8mm_in_the_papers_four_directions(scenario_file, name):
     X_default = FixturePose(load(scenario_file, "Default"))
-    X_shift = FixturePose(load(scenario_file, "Shift"))
-    np.testing.assert_allclose(X_shift.translation() - X_default.translation(), [0.008, 0, 0],
+    X_shift = FixturePose(load(scenario_file, name))
+    np.testing.assert_allclose(X_shift.translation() - X_default.translation(), SHIFTS[name],
                                atol=1e-12)
     np.testing.assert_array_equal(X_shift.rotation().matrix(), X_default.rotation().matrix())
 

@@ -1,0 +1,52 @@
+"""The paper's Shift protocol: the hole moved 8 mm in each of +x, -x, +y and -y (the scenarios of
+`scenario.SHIFT_SCENARIOS`), a policy rolled out over the same seeds in each; and the small
+library of simulated human demos on the nominal hole that the tests and benchmarks evaluate.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from mimictouch_drake import DIAGRAMS_DIR
+from mimictouch_drake.eval.rollouts import Evaluate, Evaluation, PolicySpec
+from mimictouch_drake.scenario import SHIFT_SCENARIOS, LoadScenario
+
+INSERTION_SCENARIOS = DIAGRAMS_DIR / "insertion.yaml"
+
+
+def EvaluateShifts(spec: PolicySpec, *, n: int, seed: int, directions=tuple(SHIFT_SCENARIOS),
+                   scenario_file=INSERTION_SCENARIOS, processes: int | None = None,
+                   progress: bool = False) -> dict[str, Evaluation]:
+    """{direction: Evaluation} of `spec` with rollout seeds seed .. seed + n - 1 in each of
+    `directions` (keys of SHIFT_SCENARIOS)."""
+    unknown = [d for d in directions if d not in SHIFT_SCENARIOS]
+    if unknown:
+        raise ValueError(f"directions: {unknown} not among {list(SHIFT_SCENARIOS)}")
+    return {d: Evaluate(LoadScenario(filename=scenario_file, scenario_name=SHIFT_SCENARIOS[d]),
+                        spec, n=n, seed=seed, processes=processes, progress=progress)
+            for d in directions}
+
+
+def HumanDemoLibrary(folder, demos: int, *, scenario_file=INSERTION_SCENARIOS,
+                     seed: int = 0) -> tuple[Path, Path, object]:
+    """(library file, demos file, encoders) in `folder`: the first `demos` successful simulated
+    human demos on Default (seeds seed, seed + 1, ...), keyed by random cpu-profile encoders
+    (seed 0), as the paper's library is built from good demos on the nominal hole."""
+    from mimictouch_drake.data.dataset import read_successful
+    from mimictouch_drake.demos.collect import Collect
+    from mimictouch_drake.learning.encoders import Encoders
+    from mimictouch_drake.learning.knn import DemoLibrary
+
+    folder = Path(folder)
+    nominal = LoadScenario(filename=scenario_file, scenario_name="Default")
+    demos_path = folder / "demos.h5"
+    Collect("human", nominal, scenario_name="Default", n=demos, seed=seed, out=demos_path,
+            usable_only=True, progress=False)
+    _, good, total = read_successful(demos_path)
+    if len(good) != demos:
+        raise RuntimeError(f"{demos_path}: {len(good)} of {total} usable demos succeeded, "
+                           f"{demos} wanted")
+    encoders = Encoders.random(profile="cpu", seed=0)
+    library_path = folder / "library.npz"
+    DemoLibrary.build(good, encoders).save(library_path)
+    return library_path, demos_path, encoders
