@@ -14,6 +14,7 @@ from mimictouch_drake.actions import DeltaPoseBetween
 from mimictouch_drake.data.dataset import Trajectory, write_dataset
 from mimictouch_drake.eval.rollouts import (Evaluate, FailureReason, PolicySpec, RolloutScenario,
                                             WilsonInterval)
+from mimictouch_drake.eval.shifts import EvaluateShifts
 from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.station import StartPose
 from mimictouch_drake.success import InsertionOutcome
@@ -116,6 +117,9 @@ def test_evaluate_refuses_bad_input(tmp_path, scenario_file):
     with pytest.raises(ValueError, match="no demo_index 3"):
         Evaluate(scenario, PolicySpec("openloop", demo=str(demo), demo_index=3), n=1, seed=0,
                  processes=1, progress=False)
+    with pytest.raises(ValueError, match=r"directions: \['\+z'\] not among"):
+        EvaluateShifts(PolicySpec("openloop", demo=str(demo)), n=1, seed=0,
+                       directions=("+x", "+z"), scenario_file=scenario_file)
 
 
 @pytest.mark.slow
