@@ -1,6 +1,6 @@
 """The paper's core claim on its Shift setting: the kNN policy built from simulated HUMAN tactile
 demonstrations beats open-loop replay of a demonstration over the same rollout seeds, and touch
-and sound are what make it better than the pose key alone.
+(with sound or without) is what makes it better than the pose key alone.
 
 The demonstrations are collected in the nominal setup (the hole where `Default` has it), as the
 paper collects its demonstrations and its open-loop baseline's trajectories; the robot is then
@@ -28,18 +28,22 @@ DEMOS, ROLLOUTS, FIRST_SEED = 12, 8, 0
 #
 #   key                     +x   -x   +y   -y   total
 #   touch, sound and pose    5    4    2    4   15/32
+#   touch and pose           7    5    1    5   18/32
+#   sound and pose           5    3    1    4   13/32
 #   pose only                6    1    0    1    8/32
+#   touch and sound          0    0    0    0    0/32
 #   open loop (demo 0)       0                   (on +x only)
 #
-# Touch and sound lead in -x, +y and -y. +x is the one direction where the pose key does as
+# Touch and pose against pose only is the paper's "T" against "none": 18 against 8 (Fisher's
+# exact test, two-sided p = 0.02). Touch and sound lead in -x, +y and -y. +x is the one direction where the pose key does as
 # well: the demos approach the hole from -x, so following their slide by pose passes over a hole
 # moved further along +x (the peg drops in, and the pose key then picks the demos' insertion).
 # With 6 demos the two keys tied (16/32 each, measured before the tactile noise's per-frame
 # offsets changed). The kNN failures: the peg turning in the grasp on the rim, jamming tilted
-# ("not deep enough"), or sliding past the hole. At 32 rollouts per arm 15 against 8 is
-# suggestive, not significant (Fisher's exact test, two-sided p = 0.12). Each of the 15
-# successes climbs through its demos' serial numbers with a Spearman trend above 0.7.
-POSE_ONLY = (0.0, 0.0, 1.0)
+# ("not deep enough"), or sliding past the hole. All three against pose only, 15 against 8, is
+# suggestive rather than significant (p = 0.12). Each of the 15 successes climbs through its
+# demos' serial numbers with a Spearman trend above 0.7.
+POSE_ONLY, TOUCH_AND_POSE = (0.0, 0.0, 1.0), (1.0, 0.0, 1.0)
 
 
 @pytest.fixture(scope="module")
@@ -90,9 +94,24 @@ def test_successful_rollouts_follow_the_demos_in_order(knn_over_the_shifts):
         assert TrendCorrelation(outcome.serials) > 0.7, outcome.serials
 
 
+@pytest.fixture(scope="module")
+def pose_key_over_the_shifts(library, scenario_file):
+    """The same evaluation with the pose key alone (the paper's ablation "none")."""
+    return _knn_over_the_shifts(library, scenario_file, weights=POSE_ONLY)
+
+
+def _successes(evaluations) -> int:
+    return sum(e.successes for e in evaluations.values())
+
+
 @pytest.mark.slow
-def test_touch_and_sound_beat_the_pose_key_alone_over_the_four_shifts(library, knn_over_the_shifts,
-                                                                      scenario_file):
-    pose = _knn_over_the_shifts(library, scenario_file, weights=POSE_ONLY)
-    full = sum(e.successes for e in knn_over_the_shifts.values())
-    assert full > sum(e.successes for e in pose.values())
+def test_touch_and_sound_beat_the_pose_key_alone_over_the_four_shifts(knn_over_the_shifts,
+                                                                      pose_key_over_the_shifts):
+    assert _successes(knn_over_the_shifts) > _successes(pose_key_over_the_shifts)
+
+
+@pytest.mark.slow
+def test_touch_beats_the_pose_key_alone_over_the_four_shifts(library, scenario_file,
+                                                             pose_key_over_the_shifts):
+    touch = _knn_over_the_shifts(library, scenario_file, weights=TOUCH_AND_POSE)
+    assert _successes(touch) > _successes(pose_key_over_the_shifts)
