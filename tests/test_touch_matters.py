@@ -35,14 +35,14 @@ DEMOS, ROLLOUTS, FIRST_SEED = 12, 8, 0
 #   open loop (demo 0)       0                   (on +x only)
 #
 # Touch and pose against pose only is the paper's "T" against "none": 18 against 8 (Fisher's
-# exact test, two-sided p = 0.02). Touch and sound lead in -x, +y and -y. +x is the one direction where the pose key does as
-# well: the demos approach the hole from -x, so following their slide by pose passes over a hole
-# moved further along +x (the peg drops in, and the pose key then picks the demos' insertion).
-# With 6 demos the two keys tied (16/32 each, measured before the tactile noise's per-frame
-# offsets changed). The kNN failures: the peg turning in the grasp on the rim, jamming tilted
-# ("not deep enough"), or sliding past the hole. All three against pose only, 15 against 8, is
-# suggestive rather than significant (p = 0.12). Each of the 15 successes climbs through its
-# demos' serial numbers with a Spearman trend above 0.7.
+# exact test, two-sided p = 0.02); all three against pose only, 15 against 8, is suggestive
+# rather than significant (p = 0.12). Touch leads in -x, +y and -y. +x is the one direction
+# where the pose key does about as well: the demos approach the hole from -x, so following their
+# slide by pose passes over a hole moved further along +x (the peg drops in, and the pose key
+# then picks the demos' insertion). The kNN failures: the peg turning in the grasp on the rim,
+# jamming tilted ("not deep enough"), or sliding past the hole. Each of the 15 successes climbs
+# through its demos' serial numbers with a Spearman trend above 0.7. With 6 demos all three and
+# pose only tied (16/32 each, measured before the tactile noise's per-frame offsets changed).
 POSE_ONLY, TOUCH_AND_POSE = (0.0, 0.0, 1.0), (1.0, 0.0, 1.0)
 
 
