@@ -6,10 +6,14 @@ library of simulated human demos on the nominal hole that the tests and benchmar
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mimictouch_drake import DIAGRAMS_DIR
 from mimictouch_drake.eval.rollouts import Evaluate, Evaluation, PolicySpec
 from mimictouch_drake.scenario import SHIFT_SCENARIOS, LoadScenario
+
+if TYPE_CHECKING:
+    from mimictouch_drake.learning.encoders import Encoders
 
 INSERTION_SCENARIOS = DIAGRAMS_DIR / "insertion.yaml"
 
@@ -28,7 +32,7 @@ def EvaluateShifts(spec: PolicySpec, *, n: int, seed: int, directions=tuple(SHIF
 
 
 def HumanDemoLibrary(folder, demos: int, *, scenario_file=INSERTION_SCENARIOS,
-                     seed: int = 0) -> tuple[Path, Path, object]:
+                     seed: int = 0) -> tuple[Path, Path, Encoders]:
     """(library file, demos file, encoders) in `folder`: the first `demos` successful simulated
     human demos on Default (seeds seed, seed + 1, ...), keyed by random cpu-profile encoders
     (seed 0), as the paper's library is built from good demos on the nominal hole."""
