@@ -241,18 +241,6 @@ class NoiseBank:
         return self._raise[window], self._lower[window]
 
 
-def _Derivative(field: np.ndarray, axis: int, spacing: float) -> np.ndarray:
-    """np.gradient(field, spacing, axis=axis) of a float32 2-D field: central differences inside,
-    one-sided at the edges (OpenCV's [-1, 0, 1] kernel, the edge rows or columns doubled)."""
-    d = cv2.Sobel(field, cv2.CV_32F, 1 - axis, axis, ksize=1, scale=0.5 / spacing,
-                  borderType=cv2.BORDER_REPLICATE)
-    if axis:
-        d[[0, -1]] *= 2
-    else:
-        d[:, [0, -1]] *= 2
-    return d
-
-
 class GelShader:
     """Shades one sensor's frames: the background, shaded by the pressed gel's normals, plus noise.
 
@@ -285,15 +273,9 @@ class GelShader:
         spread = cv2.GaussianBlur(indentation, (0, 0), sigma) if sigma > 0 else indentation
         # The gel's surface is at height -spread; its unit normal is
         # (-dh/dx, -dh/dy, 1) nz = (d_cols, -d_rows, 1) nz of the spread indentation.
-        d_rows, d_cols = _Derivative(spread, 1, spacing), _Derivative(spread, 0, spacing)
-        nz = d_rows * d_rows
-        nz += d_cols * d_cols
-        nz += 1.0
-        np.sqrt(nz, out=nz)
-        np.reciprocal(nz, out=nz)
-        d_rows *= nz
-        d_cols *= nz
-        return cv2.transform(cv2.merge([d_cols, d_rows, nz]), self._to_delta)
+        d_rows, d_cols = np.gradient(spread, spacing)
+        nz = 1.0 / np.sqrt(d_rows * d_rows + d_cols * d_cols + 1.0)
+        return cv2.transform(cv2.merge([d_cols * nz, d_rows * nz, nz]), self._to_delta)
 
     def Shade(self, indentation: np.ndarray, noise: tuple | None = None,
               out: np.ndarray | None = None) -> np.ndarray:
