@@ -10,9 +10,9 @@ import sys
 import threading
 from pathlib import Path
 
-from mimictouch_drake import DIAGRAMS_DIR
+from mimictouch_drake import INSERTION_SCENARIOS
 
-DEFAULT_SCENARIO_FILE = DIAGRAMS_DIR / "insertion.yaml"
+DEFAULT_SCENARIO_FILE = INSERTION_SCENARIOS
 
 # Commands of the learning and evaluation stages live in their own modules, each with
 # `add_commands(commands, add_scenario_arguments, load_scenario)` adding its subparsers.

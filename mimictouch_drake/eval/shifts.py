@@ -8,14 +8,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from mimictouch_drake import DIAGRAMS_DIR
+from mimictouch_drake import INSERTION_SCENARIOS
 from mimictouch_drake.eval.rollouts import Evaluate, Evaluation, PolicySpec
 from mimictouch_drake.scenario import SHIFT_SCENARIOS, LoadScenario
 
 if TYPE_CHECKING:
     from mimictouch_drake.learning.encoders import Encoders
-
-INSERTION_SCENARIOS = DIAGRAMS_DIR / "insertion.yaml"
 
 
 def EvaluateShifts(spec: PolicySpec, *, n: int, seed: int, directions=tuple(SHIFT_SCENARIOS),
