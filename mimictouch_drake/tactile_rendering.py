@@ -1,4 +1,5 @@
-"""Rendering an optical tactile sensor's image from hydroelastic contact surfaces (numpy + OpenCV).
+"""Rendering an optical tactile sensor's image from hydroelastic contact surfaces (numpy, OpenCV
+and the numba kernels of tactile_kernels).
 
 Pad frame P: origin at the centre of the gel's surface, z out of the gel, x along image columns,
 y against image rows (image row 0 is at +y). Pixel (row v, column u) has its centre at
@@ -10,6 +11,8 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+
+from mimictouch_drake.tactile_kernels import AddUpsampled, PlaneField, ProjectFaces, ShadingDelta
 
 SUBPIXEL_BITS = 4  # fixed-point bits of polygon vertices for cv2.fillPoly
 SHADING_STEP = 2  # the indentation and its shading are computed on a grid this much coarser
@@ -53,25 +56,6 @@ def SurfaceFaces(surface) -> tuple:
     return vertices, pressure, counts, indices
 
 
-def _planes(uv: np.ndarray, values: np.ndarray, corners: np.ndarray) -> np.ndarray:
-    """(K, F, 3) coefficients (a, b, c) with value = a u + b v + c through each face's 3 corners,
-    for each of the K fields in `values` (K, N).
-
-    A face seen edge-on (degenerate in the image) gets its mean corner value as a constant.
-    """
-    u, v, w = uv[corners, 0], uv[corners, 1], values[:, corners]  # (F, 3), (F, 3), (K, F, 3)
-    du1, du2 = u[:, 1] - u[:, 0], u[:, 2] - u[:, 0]
-    dv1, dv2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
-    dw1, dw2 = w[..., 1] - w[..., 0], w[..., 2] - w[..., 0]
-    det = du1 * dv2 - du2 * dv1
-    flat = np.abs(det) < 1e-9
-    inverse = np.where(flat, 0.0, 1.0 / np.where(flat, 1.0, det))
-    a = (dw1 * dv2 - dw2 * dv1) * inverse
-    b = (du1 * dw2 - du2 * dw1) * inverse
-    c = np.where(flat, w.mean(axis=-1), w[..., 0] - a * u[:, 0] - b * v[:, 0])
-    return np.stack([a, b, c], axis=-1)
-
-
 @dataclass
 class ContactPolygons:
     """The pad's contact polygons projected onto the gel plane, lowest pressure first: their
@@ -91,31 +75,19 @@ def ProjectContact(surfaces_faces, X_WP, grid: PadGrid) -> ContactPolygons:
     if not surfaces_faces:
         return ContactPolygons(np.zeros((0, 2), np.int32), np.zeros(0, np.intp),
                                np.zeros((0, 3)), np.zeros((0, 3)))
+    if len(surfaces_faces) == 1:
+        vertices, pressure, counts, indices = surfaces_faces[0]
+    else:  # one mesh: each surface's vertex indices shifted past the vertices before it
+        offsets = np.cumsum([0] + [len(faces[0]) for faces in surfaces_faces[:-1]])
+        vertices, pressure, counts, indices = (
+            np.concatenate(parts) for parts in zip(*surfaces_faces))
+        indices = indices + np.repeat(offsets, [len(faces[3]) for faces in surfaces_faces])
     X_PW = X_WP.inverse()
-    R, p = X_PW.rotation().matrix(), X_PW.translation()
-    keys, vertices, counts, pressure_planes, depth_planes = [], [], [], [], []
-    for vertices_W, vertex_pressure, face_counts, indices in surfaces_faces:
-        vertices_P = vertices_W @ R.T + p
-        uv = grid.ToPixels(vertices_P)
-        fixed = np.round(uv * (1 << SUBPIXEL_BITS)).astype(np.int32)
-        starts = np.cumsum(face_counts) - face_counts
-        corners = indices[np.stack([starts, starts + face_counts // 3,
-                                    starts + (2 * face_counts) // 3], axis=1)]
-        pressure, depth = _planes(uv, np.stack([vertex_pressure, -vertices_P[:, 2]]), corners)
-        pressure_planes.append(pressure)
-        depth_planes.append(depth)
-        keys.append(vertex_pressure[corners].mean(axis=1))
-        vertices.append(fixed[indices])
-        counts.append(face_counts)
-    order = np.argsort(np.concatenate(keys), kind="stable")
-    counts = np.concatenate(counts)
-    # Each polygon's vertex rows, polygon after polygon in the sorted order.
-    starts, sorted_counts = (np.cumsum(counts) - counts)[order], counts[order]
-    rows = np.arange(sorted_counts.sum()) + np.repeat(
-        starts - (np.cumsum(sorted_counts) - sorted_counts), sorted_counts)
-    return ContactPolygons(np.concatenate(vertices)[rows], sorted_counts,
-                           np.concatenate(pressure_planes)[order],
-                           np.concatenate(depth_planes)[order])
+    return ContactPolygons(*ProjectFaces(
+        np.ascontiguousarray(vertices, float), np.ascontiguousarray(pressure, float),
+        np.ascontiguousarray(counts, np.int64), np.ascontiguousarray(indices, np.int64),
+        X_PW.rotation().matrix(), X_PW.translation(), grid.pixel_size, grid.width, grid.height,
+        SUBPIXEL_BITS))
 
 
 def RasterizePlanes(polygons: ContactPolygons, planes: np.ndarray, grid: PadGrid,
@@ -142,12 +114,7 @@ def RasterizePlanes(polygons: ContactPolygons, planes: np.ndarray, grid: PadGrid
     c1, r1 = np.minimum(corners.max(axis=0) + 2, [shape[1], shape[0]])
     if c0 >= c1 or r0 >= r1:
         return field
-    ids = face_ids[r0:r1, c0:c1]
-    ka, kb, kc = (np.take(row, ids) for row in coefficients)
-    u = np.arange(c0, c1, dtype=np.float32)[None, :]
-    v = np.arange(r0, r1, dtype=np.float32)[:, None]
-    field[r0:r1, c0:c1] = ka * u + kb * v + kc
-    np.maximum(field, 0.0, out=field)
+    PlaneField(face_ids[r0:r1, c0:c1], coefficients, r0, c0, field)
     return field
 
 
@@ -244,45 +211,45 @@ class NoiseBank:
 class GelShader:
     """Shades one sensor's frames: the background, shaded by the pressed gel's normals, plus noise.
 
-    The shading is computed on the indentation's (coarser) grid and brought to full resolution
-    only over the rows it changes; the noise is added to the background in bytes. A frame
-    allocates no full-size float arrays and reads little memory (in a running simulation the
-    cost of a frame is mostly memory traffic and cold caches).
+    The shading is computed on the indentation's (coarser) grid and added to the image,
+    interpolated to full resolution, only over the rows it changes (tactile_kernels); the noise is
+    added to the background in bytes. A frame allocates no full-size float arrays and reads
+    little memory (in a running simulation the cost of a frame is mostly memory traffic and cold
+    caches).
     """
 
     def __init__(self, background: np.ndarray, pixel_size: float, optics: GelOptics):
         """`background`: the image of the unpressed gel, uint8 (H, W, 3)."""
         self._background = background
-        self._shading = np.empty(background.shape, np.float32)
         self._pixel_size = pixel_size
         self._optics = optics
         lights = optics.LightDirections()
         to_rgb = optics.shading_gain * np.asarray(optics.light_colors)
         M_T = (lights.T @ to_rgb).astype(np.float32).T  # RGB change per unit normal component
-        # One cv2.transform turns (d_cols nz, d_rows nz, nz) of the indentation (see _Delta) into
-        # the change of intensity: rows run along -y, so the normal's y component is -d_rows nz;
-        # the last column subtracts the unpressed gel's shading, the change for the normal
-        # (0, 0, 1), so that the change is exactly zero where the gel is flat.
+        # (d_cols nz, d_rows nz, nz, 1) of the indentation (see ShadingDelta) to the change of
+        # intensity: rows run along -y, so the normal's y component is -d_rows nz; the last
+        # column subtracts the unpressed gel's shading, the change for the normal (0, 0, 1), so
+        # that the change is exactly zero where the gel is flat.
         self._to_delta = np.ascontiguousarray(
             np.column_stack([M_T[:, 0], -M_T[:, 1], M_T[:, 2], -M_T[:, 2]]))
 
-    def _Delta(self, indentation: np.ndarray) -> np.ndarray:
-        """The change of intensity (float32, the indentation's grid x 3) the pressed gel makes."""
+    def _Delta(self, indentation: np.ndarray) -> tuple[np.ndarray, int, int]:
+        """(the change of intensity (float32, 3 x the indentation's grid) the pressed gel makes,
+        its first changed row, one past its last)."""
         spacing = self._pixel_size * self._background.shape[1] / indentation.shape[1]
         sigma = self._optics.spread_sigma / spacing
         spread = cv2.GaussianBlur(indentation, (0, 0), sigma) if sigma > 0 else indentation
-        # The gel's surface is at height -spread; its unit normal is
-        # (-dh/dx, -dh/dy, 1) nz = (d_cols, -d_rows, 1) nz of the spread indentation.
-        d_rows, d_cols = np.gradient(spread, spacing)
-        nz = 1.0 / np.sqrt(d_rows * d_rows + d_cols * d_cols + 1.0)
-        return cv2.transform(cv2.merge([d_cols * nz, d_rows * nz, nz]), self._to_delta)
+        delta = np.empty((3,) + spread.shape, np.float32)
+        first, last = ShadingDelta(np.ascontiguousarray(spread, np.float32), spacing,
+                                   self._to_delta, delta)
+        return delta, first, last
 
     def Shade(self, indentation: np.ndarray, noise: tuple | None = None,
               out: np.ndarray | None = None) -> np.ndarray:
         """The uint8 image (written into `out` when given) for `indentation` (m), on the pad's
-        grid or on a grid coarsened by a whole factor (the gel spreads an indentation over several
-        pixels, so the shading is smooth and is interpolated back to full resolution); `noise` is
-        a NoiseBank sample. Pixels are rounded to the nearest level and clipped to 0-255."""
+        grid or on a coarser one (the gel spreads an indentation over several pixels, so the
+        shading is smooth and is interpolated back to full resolution); `noise` is a NoiseBank
+        sample. Pixels are rounded to the nearest level and clipped to 0-255."""
         height, width = self._background.shape[:2]
         if out is None:
             out = np.empty(self._background.shape, np.uint8)
@@ -293,19 +260,14 @@ class GelShader:
             cv2.subtract(out, noise[1], dst=out)
         if not indentation.any():
             return out
-        delta = self._Delta(indentation)
-        step = height // delta.shape[0]
-        changed = np.flatnonzero(delta.any(axis=(1, 2)))
-        if not len(changed):
+        delta, first, last = self._Delta(indentation)
+        rows, cols = delta.shape[1:]
+        if first == last:
             return out
         r0, r1 = 0, height
-        if step * delta.shape[0] == height and step * delta.shape[1] == width:
-            # Coarse rows a..b-1 (one zero row of margin each side) resize exactly to
-            # full-resolution rows step*a..step*b-1, as the whole image would.
-            a, b = max(changed[0] - 1, 0), min(changed[-1] + 2, delta.shape[0])
-            r0, r1 = step * a, step * b
-            delta = delta[a:b]
-        shading = self._shading[r0:r1]
-        cv2.resize(delta, (width, r1 - r0), dst=shading, interpolation=cv2.INTER_LINEAR)
-        cv2.add(shading, out[r0:r1], dst=out[r0:r1], dtype=cv2.CV_8U)
+        step = height // rows
+        if step * rows == height and step * cols == width:
+            # Image rows outside step*(first-1) .. step*(last+1) interpolate zeros only.
+            r0, r1 = step * max(first - 1, 0), step * min(last + 1, rows)
+        AddUpsampled(delta, rows / height, cols / width, r0, r1, out)
         return out
