@@ -91,6 +91,9 @@ class FixtureContactSampler(LeafSystem):
         self._geometry_body = {
             g: i for i in range(plant.num_bodies())
             for g in plant.GetCollisionGeometriesForBody(plant.get_body(BodyIndex(i)))}
+        # Bodies welded to the world never move: a contact point on them has no velocity.
+        self._moving = [not plant.IsAnchored(plant.get_body(BodyIndex(i)))
+                        for i in range(plant.num_bodies())]
         self._fixture_geometries = frozenset(
             g for g, b in self._geometry_body.items() if b in fixture)
         if not self._fixture_geometries:
@@ -130,23 +133,25 @@ class FixtureContactSampler(LeafSystem):
             id_M, id_N = surface.id_M(), surface.id_N()
             if id_M not in fixture and id_N not in fixture:
                 continue
-            faces = range(0, surface.num_faces(), max(1, surface.num_faces() // _NORMAL_FACES))
-            n = (np.array([surface.area(f) for f in faces])
-                 @ np.array([surface.face_normal(f) for f in faces]))
-            n = n / math.sqrt(n @ n)  # out of N, into M
-            f_n = max(0.0, float(info.F_Ac_W().translational() @ n))
-            if f_n == 0.0:
+            count = surface.num_faces()
+            n = np.zeros(3)
+            for f in range(0, count, max(1, count // _NORMAL_FACES)):
+                n += surface.area(f) * surface.face_normal(f)
+            n /= math.sqrt(n @ n)  # out of N, into M
+            f_n = float(info.F_Ac_W().translational() @ n)
+            if f_n <= 0.0:
                 continue
-            if X is None:
-                X, V = self._poses.Eval(context), self._velocities.Eval(context)
             p = surface.centroid()
-            body_M, body_N = self._geometry_body[id_M], self._geometry_body[id_N]
-            v = (V[body_M].Shift(p - X[body_M].translation()).translational()
-                 - V[body_N].Shift(p - X[body_N].translation()).translational())
-            v_t = v - (v @ n) * n
+            v = np.zeros(3)  # velocity of M's material point at p relative to N's
+            for body, sign in ((self._geometry_body[id_M], 1.0), (self._geometry_body[id_N], -1.0)):
+                if self._moving[body]:
+                    if X is None:
+                        X, V = self._poses.Eval(context), self._velocities.Eval(context)
+                    v += sign * V[body].Shift(p - X[body].translation()).translational()
+            v -= (v @ n) * n
             a_f = self._attenuated(p, f_n)
             force += a_f
-            drive += a_f * math.sqrt(v_t @ v_t)
+            drive += a_f * math.sqrt(v @ v)
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
             pair = info.point_pair()
