@@ -13,17 +13,37 @@ from numba import njit
 
 
 @njit(cache=True)
-def PlaneField(ids, coefficients, r0, c0, field):
-    """field[r0 + i, c0 + j] = max(a u + b v + c, 0) with (a, b, c) = coefficients[:, ids[i, j]]
-    at u = c0 + j, v = r0 + i (float32; id 0 is "no face": zero coefficients)."""
-    rows, cols = ids.shape
-    for i in range(rows):
-        v = np.float32(r0 + i)
-        for j in range(cols):
-            k = ids[i, j]
-            value = (coefficients[0, k] * np.float32(c0 + j) + coefficients[1, k] * v
-                     + coefficients[2, k])
-            field[r0 + i, c0 + j] = value if value > 0 else np.float32(0)
+def FillPlanes(vertices, counts, planes, field):
+    """Draws convex polygons into `field` (float32, rows x cols), each pixel whose centre is
+    inside a polygon getting max(a u + b v + c, 0) of that polygon's plane (u column, v row);
+    later polygons overwrite earlier ones. `vertices` (sum of counts, 2) are the polygons' (u, v)
+    corners one polygon after another, `planes` (polygons, 3) float32 (a, b, c)."""
+    rows, cols = field.shape
+    start = 0
+    for f in range(len(counts)):
+        count = counts[f]
+        corners = vertices[start:start + count]
+        start += count
+        a, b, c = planes[f, 0], planes[f, 1], planes[f, 2]
+        top = max(int(np.ceil(corners[:, 1].min())), 0)
+        bottom = min(int(np.floor(corners[:, 1].max())), rows - 1)
+        for i in range(top, bottom + 1):
+            # Where the row's centre line y = i crosses the edges: a convex polygon spans
+            # the interval between the leftmost and the rightmost crossing.
+            left, right = np.inf, -np.inf
+            for k in range(count):
+                u0, v0 = corners[k, 0], corners[k, 1]
+                u1, v1 = corners[(k + 1) % count, 0], corners[(k + 1) % count, 1]
+                if v0 > v1:  # each edge in one direction, so that the two polygons sharing it
+                    u0, v0, u1, v1 = u1, v1, u0, v0  # find the same crossing: no gaps
+                if v0 <= i <= v1 and v0 != v1:
+                    u = u0 + (i - v0) * (u1 - u0) / (v1 - v0)
+                    left, right = min(left, u), max(right, u)
+            j0, j1 = max(int(np.ceil(left)), 0), min(int(np.floor(right)), cols - 1)
+            v = np.float32(i)
+            for j in range(j0, j1 + 1):
+                value = a * np.float32(j) + b * v + c
+                field[i, j] = value if value > 0 else np.float32(0)
 
 
 @njit(cache=True)
@@ -142,13 +162,12 @@ def _Source(i, scale, size):
 
 
 @njit(cache=True)
-def ProjectFaces(vertices_W, pressure, counts, indices, R_PW, p_PW, pixel_size, width, height,
-                 subpixel_bits):
+def ProjectFaces(vertices_W, pressure, counts, indices, R_PW, p_PW, pixel_size, width, height):
     """Contact faces projected onto the pad's pixel grid, lowest pressure first.
 
     `vertices_W` (N, 3) and `pressure` (N,) of the vertices, `counts` (F,) of the faces and
     `indices` (their vertex indices one face after another); X_PW = (R_PW, p_PW). Returns (the
-    faces' vertices in fixed-point pixel coordinates (sum of counts, 2) int32, their counts, and
+    faces' vertices in pixel coordinates (u, v), (sum of counts, 2), their counts, and
     per face the planes a u + b v + c of pressure and of indentation (the depth below the gel,
     -z in P), each (F, 3)). A plane runs through three of the face's corners spread around it;
     a face seen edge-on gets its mean corner value as a constant.
@@ -156,8 +175,6 @@ def ProjectFaces(vertices_W, pressure, counts, indices, R_PW, p_PW, pixel_size, 
     n, faces = len(vertices_W), len(counts)
     uv = np.empty((n, 2))
     depth = np.empty(n)
-    one = 1 << subpixel_bits
-    fixed = np.empty((n, 2), np.int32)
     for i in range(n):
         x, y, z = vertices_W[i, 0], vertices_W[i, 1], vertices_W[i, 2]
         px = R_PW[0, 0] * x + R_PW[0, 1] * y + R_PW[0, 2] * z + p_PW[0]
@@ -166,8 +183,6 @@ def ProjectFaces(vertices_W, pressure, counts, indices, R_PW, p_PW, pixel_size, 
         uv[i, 0] = px / pixel_size + width / 2 - 0.5
         uv[i, 1] = -py / pixel_size + height / 2 - 0.5
         depth[i] = -pz
-        fixed[i, 0] = np.int32(np.round(uv[i, 0] * one))
-        fixed[i, 1] = np.int32(np.round(uv[i, 1] * one))
     starts = np.empty(faces, np.int64)
     planes = np.empty((2, faces, 3))
     keys = np.empty(faces)
@@ -196,12 +211,12 @@ def ProjectFaces(vertices_W, pressure, counts, indices, R_PW, p_PW, pixel_size, 
                 planes[k, f, 0], planes[k, f, 1] = a, b
                 planes[k, f, 2] = w0 - a * uv[i0, 0] - b * uv[i0, 1]
     order = np.argsort(keys, kind="mergesort")
-    sorted_vertices = np.empty((start, 2), np.int32)
+    sorted_vertices = np.empty((start, 2))
     sorted_counts = np.empty(faces, np.int64)
     row = 0
     for f in order:
         for k in range(counts[f]):
-            sorted_vertices[row] = fixed[indices[starts[f] + k]]
+            sorted_vertices[row] = uv[indices[starts[f] + k]]
             row += 1
     for g in range(faces):
         sorted_counts[g] = counts[order[g]]

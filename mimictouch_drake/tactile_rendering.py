@@ -12,9 +12,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from mimictouch_drake.tactile_kernels import AddUpsampled, PlaneField, ProjectFaces, ShadingDelta
+from mimictouch_drake.tactile_kernels import AddUpsampled, FillPlanes, ProjectFaces, ShadingDelta
 
-SUBPIXEL_BITS = 4  # fixed-point bits of polygon vertices for cv2.fillPoly
 SHADING_STEP = 2  # the indentation and its shading are computed on a grid this much coarser
 
 
@@ -59,11 +58,11 @@ def SurfaceFaces(surface) -> tuple:
 @dataclass
 class ContactPolygons:
     """The pad's contact polygons projected onto the gel plane, lowest pressure first: their
-    vertices' pixel coordinates in fixed point (SUBPIXEL_BITS), one polygon after another, the
-    number of vertices of each, and per polygon the planes a u + b v + c of pressure (Pa) and
-    indentation (m, depth below the gel) in full-resolution pixels."""
+    vertices' pixel coordinates (u, v), one polygon after another, the number of vertices of
+    each, and per polygon the planes a u + b v + c of pressure (Pa) and indentation (m, depth
+    below the gel) in full-resolution pixels."""
 
-    vertices: np.ndarray  # (sum of counts, 2) int32
+    vertices: np.ndarray  # (sum of counts, 2)
     counts: np.ndarray  # (F,)
     pressure_planes: np.ndarray  # (F, 3)
     depth_planes: np.ndarray  # (F, 3)
@@ -73,7 +72,7 @@ def ProjectContact(surfaces_faces, X_WP, grid: PadGrid) -> ContactPolygons:
     """Projects contact surfaces, given by their SurfaceFaces, into the pad's pixel grid (see
     ContactPolygons)."""
     if not surfaces_faces:
-        return ContactPolygons(np.zeros((0, 2), np.int32), np.zeros(0, np.intp),
+        return ContactPolygons(np.zeros((0, 2)), np.zeros(0, np.intp),
                                np.zeros((0, 3)), np.zeros((0, 3)))
     if len(surfaces_faces) == 1:
         vertices, pressure, counts, indices = surfaces_faces[0]
@@ -86,35 +85,24 @@ def ProjectContact(surfaces_faces, X_WP, grid: PadGrid) -> ContactPolygons:
     return ContactPolygons(*ProjectFaces(
         np.ascontiguousarray(vertices, float), np.ascontiguousarray(pressure, float),
         np.ascontiguousarray(counts, np.int64), np.ascontiguousarray(indices, np.int64),
-        X_PW.rotation().matrix(), X_PW.translation(), grid.pixel_size, grid.width, grid.height,
-        SUBPIXEL_BITS))
+        X_PW.rotation().matrix(), X_PW.translation(), grid.pixel_size, grid.width, grid.height))
 
 
 def RasterizePlanes(polygons: ContactPolygons, planes: np.ndarray, grid: PadGrid,
                     step: int = 1) -> np.ndarray:
     """The field given by each polygon's plane, on the pad's grid coarsened `step` times
     (float32, ceil(height / step) x ceil(width / step); zero where nothing touches, clipped at
-    zero). Where polygons overlap in projection, the later (higher-pressure) one wins."""
+    zero): each pixel whose centre is inside a polygon. Where polygons overlap in projection,
+    the later (higher-pressure) one wins."""
     shape = (-(-grid.height // step), -(-grid.width // step))
     field = np.zeros(shape, np.float32)
     if not len(polygons.counts):
         return field
     # Coarse pixel (i, j) is centred on the full-resolution point u = step j + (step - 1) / 2.
-    shift = ((step - 1) << SUBPIXEL_BITS) // 2
-    vertices = (polygons.vertices - shift) // step if step > 1 else polygons.vertices
+    vertices = (polygons.vertices - (step - 1) / 2) / step
     a, b, c = np.asarray(planes, dtype=np.float64).T
-    coefficients = np.zeros((3, len(polygons.counts) + 1), np.float32)  # column 0: no contact
-    coefficients[:, 1:] = [a * step, b * step, c + (a + b) * (step - 1) / 2]
-    face_ids = np.zeros(shape, np.int32)
-    ends = np.cumsum(polygons.counts).tolist()
-    for i, (start, end) in enumerate(zip([0] + ends[:-1], ends), start=1):
-        cv2.fillPoly(face_ids, [vertices[start:end]], i, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
-    corners = vertices >> SUBPIXEL_BITS
-    c0, r0 = np.maximum(corners.min(axis=0), 0)
-    c1, r1 = np.minimum(corners.max(axis=0) + 2, [shape[1], shape[0]])
-    if c0 >= c1 or r0 >= r1:
-        return field
-    PlaneField(face_ids[r0:r1, c0:c1], coefficients, r0, c0, field)
+    coarse = np.stack([a * step, b * step, c + (a + b) * (step - 1) / 2], axis=1)
+    FillPlanes(vertices, polygons.counts, coarse.astype(np.float32), field)
     return field
 
 

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from mimictouch_drake.tactile_kernels import AddUpsampled, PlaneField, ProjectFaces, ShadingDelta
+from mimictouch_drake.tactile_kernels import AddUpsampled, FillPlanes, ProjectFaces, ShadingDelta
 
 
 def _smooth_bump(rows, cols, seed=0):
@@ -56,14 +56,39 @@ def test_add_upsampled_is_opencv_bilinear_resize_then_saturating_add(shape, size
     np.testing.assert_array_equal(rows_only[10:20], out[10:20])
 
 
-def test_plane_field_evaluates_each_pixels_plane_clipped_at_zero():
-    ids = np.array([[0, 1, 3], [2, 1, 3]], np.int32)
-    # (a, b, c) of a u + b v + c per id: 0 no face; 1: u - 2; 2: 1 - v (negative here); 3: 2 v
-    coefficients = np.array([[0, 1, 0, 0], [0, 0, -1, 2], [0, -2, 1, 0]], np.float32)
-    field = np.full((4, 6), 7.0, np.float32)
-    PlaneField(ids, coefficients, 1, 2, field)  # the block's pixel (0, 0) is (row 1, column 2)
-    np.testing.assert_array_equal(field[1:3, 2:5], [[0, 1, 2], [0, 1, 4]])
-    assert (field[0] == 7).all() and (field[3] == 7).all() and (field[:, :2] == 7).all()
+def test_fill_planes_fills_the_pixel_centres_inside_each_polygon_with_its_plane():
+    field = np.zeros((8, 10), np.float32)
+    # A square over the centres of columns 2-4, rows 1-3 (u - 1 there), then a triangle over
+    # part of it (a constant 5), which wins where they overlap.
+    square = [[1.6, 0.6], [4.4, 0.6], [4.4, 3.4], [1.6, 3.4]]
+    triangle = [[3.5, 0.5], [6.5, 0.5], [3.5, 3.5]]
+    planes = np.array([[1, 0, -1], [0, 0, 5]], np.float32)
+    FillPlanes(np.array(square + triangle), np.array([4, 3]), planes, field)
+    expected = np.zeros((8, 10), np.float32)
+    expected[1:4, 2:5] = [1, 2, 3]
+    for v in range(1, 4):  # the triangle's centres: 3.5 <= u <= 6.5 - (v - 0.5)
+        expected[v, 4:int(np.floor(7 - v)) + 1] = 5
+    np.testing.assert_array_equal(field, expected)
+
+    # A plane negative over the polygon is clipped at zero; a polygon off the grid draws nothing.
+    FillPlanes(np.array(square + [[20, 20], [30, 20], [20, 30]]), np.array([4, 3]),
+               np.array([[0, 0, -1], [0, 0, 9]], np.float32), field)
+    assert field[1:4, 2:5].max() == 0 and field.max() == 5
+
+
+def test_adjacent_polygons_leave_no_gaps_along_their_shared_edge():
+    rng = np.random.default_rng(3)
+    field = np.zeros((40, 40), np.float32)
+    # A fan of triangles around a centre: together they cover the disc-like polygon exactly.
+    angles = np.sort(rng.uniform(0, 2 * np.pi, 9))
+    rim = np.stack([20 + 15 * np.cos(angles), 20 + 15 * np.sin(angles)], axis=1)
+    centre = [20.3, 19.7]
+    triangles = [[centre, rim[k], rim[(k + 1) % 9]] for k in range(9)]
+    FillPlanes(np.array(triangles, float).reshape(-1, 2), np.full(9, 3),
+               np.tile(np.array([[0, 0, 1]], np.float32), (9, 1)), field)
+    whole = np.zeros_like(field)
+    FillPlanes(rim, np.array([9]), np.array([[0, 0, 1]], np.float32), whole)
+    np.testing.assert_array_equal(field, whole)
 
 
 def test_project_faces_sorts_by_pressure_and_fits_planes_through_the_corners():
@@ -74,12 +99,12 @@ def test_project_faces_sorts_by_pressure_and_fits_planes_through_the_corners():
     counts = np.array([3, 3])
     indices = np.arange(6)
     width, height, pixel = 100, 80, 1e-4
-    fixed, sorted_counts, pressure_planes, depth_planes = ProjectFaces(
-        vertices, pressure, counts, indices, np.eye(3), np.zeros(3), pixel, width, height, 4)
+    uv, sorted_counts, pressure_planes, depth_planes = ProjectFaces(
+        vertices, pressure, counts, indices, np.eye(3), np.zeros(3), pixel, width, height)
     assert list(sorted_counts) == [3, 3]
     u0, v0 = width / 2 - 0.5, height / 2 - 0.5
-    # The lower-pressure face (the second) comes first; its vertices in 1/16 pixels.
-    np.testing.assert_array_equal(fixed[0], np.round(np.array([20 + u0, v0]) * 16))
+    # The lower-pressure face (the second) comes first; y runs against v.
+    np.testing.assert_allclose(uv[:3], [[20 + u0, v0], [30 + u0, v0], [20 + u0, v0 - 10]])
     np.testing.assert_allclose(depth_planes, [[0, 0, 1e-3], [0, 0, 1e-3]], atol=1e-15)
     # The first face's pressure rises by 1 Pa per 10 pixels along u and by 2 Pa per 10 pixels
     # along y, which is against v.

@@ -277,8 +277,11 @@ def test_pressing_harder_gives_a_larger_patch_and_a_higher_peak(grasps):
     assert area_soft > 1000
     assert area_hard > 1.2 * area_soft
     assert hard.max() > 1.5 * soft.max()
-    # The softer patch lies inside the harder one (same line of contact, narrower band).
-    assert np.all(hard[soft > 0] > 0)
+    # The softer patch lies inside the harder one (same line of contact, narrower band). The
+    # band runs off the gel's side, and where a pressed peg's surface leaves the gel within the
+    # outermost pixels depends on how deep it is pressed: those pixels are not compared.
+    inner = (slice(1, -1), slice(1, -1))
+    assert np.all(hard[inner][soft[inner] > 0] > 0)
 
 
 @pytest.mark.parametrize("grip", [10.0, 40.0])
