@@ -1,4 +1,4 @@
-"""Contact-audio DSP for the simulated piezo contact microphone (numpy and scipy only, no Drake).
+"""Contact-audio DSP for the simulated piezo contact microphone (numpy, scipy and numba; no Drake).
 
 The microphone's sound is built from three parts, all linear and chunk-by-chunk continuous:
 
@@ -15,6 +15,7 @@ samples that one pass over the whole stream gives (`scipy.signal.lfilter` / `sos
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy import signal
 
 
@@ -49,17 +50,33 @@ def ring_modes(excitation: np.ndarray, mode_b: np.ndarray, mode_a: np.ndarray,
     """Sum of the modes' responses to `excitation`, continuing from filter states `mode_zi`.
 
     `mode_b`, `mode_a`: (modes, 3) resonator coefficients; `mode_zi`: (modes, 2). Returns the
-    summed response and the new states. When nothing excites the modes and they have died out,
-    no filtering is done and the states are kept (the response is zero either way).
+    summed response and the new states (each mode as `scipy.signal.lfilter(b, a, x, zi=zi)`
+    computes it). When nothing excites the modes and they have died out, no filtering is done
+    and the states are kept (the response is zero either way).
     """
     out = np.zeros_like(excitation)
     if not excitation.any() and not np.any(np.abs(mode_zi) > 1e-12):
         return out, mode_zi
-    zf = np.empty_like(mode_zi)
-    for k in range(mode_b.shape[0]):
-        y, zf[k] = signal.lfilter(mode_b[k], mode_a[k], excitation, zi=mode_zi[k])
-        out += y
+    zf = np.array(mode_zi, dtype=float)
+    _ResonatorBank(np.asarray(excitation, dtype=float), np.asarray(mode_b, dtype=float),
+                   np.asarray(mode_a, dtype=float), zf, out)
     return out, zf
+
+
+@njit(cache=True)
+def _ResonatorBank(x, b, a, z, out):
+    """Adds each second-order section (b[k], a[k], a[k, 0] = 1; transposed direct form II, state
+    z[k], updated in place) run over `x` to `out`: one pass over the signal per mode, where a
+    call to lfilter per mode costs more than its filtering on a chunk."""
+    for k in range(b.shape[0]):
+        b0, b1, b2, a1, a2 = b[k, 0], b[k, 1], b[k, 2], a[k, 1], a[k, 2]
+        z0, z1 = z[k, 0], z[k, 1]
+        for n in range(len(x)):
+            y = b0 * x[n] + z0
+            z0 = b1 * x[n] - a1 * y + z1
+            z1 = b2 * x[n] - a2 * y
+            out[n] += y
+        z[k, 0], z[k, 1] = z0, z1
 
 
 def friction_noise(white: np.ndarray | None, envelope: np.ndarray, sos: np.ndarray, gain: float,

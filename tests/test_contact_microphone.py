@@ -282,6 +282,20 @@ def test_chunked_filtering_equals_one_pass():
     assert _band_energy(noise, 1000) > 0.9 * _band_energy(noise, 0)
 
 
+def test_ring_modes_is_the_sum_of_scipy_lfilter_per_mode():
+    from scipy import signal
+    rng = np.random.default_rng(4)
+    x = np.where(rng.uniform(size=CHUNK) < 0.002, rng.uniform(0.1, 1.0, CHUNK), 0.0)
+    coefficients = [resonator_coefficients(f, d, 0.7, FS) for f, d in [(900, 0.05), (4100, 0.02)]]
+    b = np.array([c[0] for c in coefficients])
+    a = np.array([c[1] for c in coefficients])
+    zi = rng.normal(0, 0.1, (2, 2))
+    expected = [signal.lfilter(b[k], a[k], x, zi=zi[k]) for k in range(2)]
+    y, zf = ring_modes(x, b, a, zi)
+    np.testing.assert_allclose(y, expected[0][0] + expected[1][0], atol=1e-12)
+    np.testing.assert_allclose(zf, [expected[0][1], expected[1][1]], atol=1e-12)
+
+
 def test_same_seed_same_samples_other_seed_other_noise():
     windows = []
     for seed in (0, 0, 1):
