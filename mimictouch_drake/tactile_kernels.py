@@ -1,11 +1,12 @@
 """The tactile renderer's per-pixel loops, compiled with numba (see tactile_rendering.py).
 
-Each kernel does in one pass what a chain of numpy and OpenCV calls did with full-size
-temporaries: inside a running simulation a frame's cost was mostly Python overhead and memory
-traffic with cold caches. The arithmetic is float32, in the order of the calls it replaces, so
-that the images are those of the numpy/OpenCV version (up to the rounding of a rare pixel).
-Compiled code is cached next to this file (numba's `cache=True`), so a process compiles a kernel
-only the first time it is ever used.
+Each kernel does in one pass what a chain of numpy and OpenCV calls did with temporaries: inside
+a running simulation a frame's cost was mostly Python overhead and memory traffic with cold
+caches. The shading kernels compute in float32 in the order of the numpy/OpenCV calls they
+replace (np.gradient, cv2.transform, cv2.resize, cv2.add), so their pixels are those calls'
+pixels but for a rare rounding. Compiled code is cached next to this file (numba's
+`cache=True`): a process compiles a kernel only the first time it is ever used (about 8 s for
+all of them).
 """
 
 import numpy as np
@@ -39,6 +40,8 @@ def FillPlanes(vertices, counts, planes, field):
                 if v0 <= i <= v1 and v0 != v1:
                     u = u0 + (i - v0) * (u1 - u0) / (v1 - v0)
                     left, right = min(left, u), max(right, u)
+            if left > right:  # the row only touches a horizontal edge
+                continue
             j0, j1 = max(int(np.ceil(left)), 0), min(int(np.floor(right)), cols - 1)
             v = np.float32(i)
             for j in range(j0, j1 + 1):
