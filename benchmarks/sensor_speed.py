@@ -1,14 +1,16 @@
 """Speed of the simulated sensors.
 
-    python benchmarks/sensor_speed.py [--scenario_name Shift] [--repeats 3] [--json]
+    python benchmarks/sensor_speed.py [--scenario_name Shift] [--repeats 5] [--json]
 
 Prints: the tactile frame time at the configured size (240 x 320) on a real grasp contact
 (target <= 3 ms), the audio synthesis time per 1/15 s chunk with the peg striking and sliding
 on the rim (target <= 1 ms), and the real-time factor of the scripted insertion (Shift touches
 the fixture) with both sensors against the bare station in the same run (target: >= 0.9 of the
-bare figure). The bare and the sensing station run alternately `--repeats` times and the best
-run of each counts; the same ratio in CPU time of the simulating thread is printed too, which
-a busy machine disturbs less than wall time.
+bare figure). The stations run one after another, `--repeats` rounds: the real-time factors are
+each station's best run, and the ratios to the bare station are the median over the rounds of
+each round's ratio (with their range), in wall time and in CPU time of the simulating thread.
+A round's stations run back to back, so a machine whose speed drifts (a shared one) disturbs the
+ratio much less than it disturbs the best runs.
 
 The scripted insertion does not look at the sensors, and the tactile image is drawn only when
 its output is read (as a Drake camera renders on demand); so two more stations run alongside:
@@ -27,6 +29,7 @@ import os
 import time
 import timeit
 
+import numpy as np
 import pydrake.common  # noqa: F401
 
 from mimictouch_drake import DIAGRAMS_DIR
@@ -73,7 +76,7 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--scenario_name", default="Shift", help="scenario in insertion.yaml")
     parser.add_argument("--duration", type=float, default=3.0, help="simulated seconds per run")
-    parser.add_argument("--repeats", type=int, default=3, help="runs of each station, best kept")
+    parser.add_argument("--repeats", type=int, default=5, help="rounds of runs of each station")
     args = parser.parse_args()
     if args.repeats < 1:
         parser.error(f"--repeats must be >= 1, got {args.repeats}")
@@ -101,41 +104,36 @@ def main() -> None:
     for _ in range(args.repeats):
         for station in stations:
             runs[station].append(_timed_run(scenario, args.duration, station))
-    wall = {s: min(w for w, _ in runs[s]) for s in stations}
-    cpu = {s: min(c for _, c in runs[s]) for s in stations}
-    rtf = {s: args.duration / wall[s] for s in stations}
     c = scenario.tactile
     figures = {"scenario": args.scenario_name, "tactile_frame_ms": round(tactile_ms, 3),
                "tactile_size": [c.height, c.width], "audio_chunk_ms": round(audio_ms, 3),
-               "realtime_factor_bare": round(rtf["bare"], 3),
-               "realtime_factor_with_sensors": round(rtf["sensors"], 3),
-               "sensors_over_bare": round(rtf["sensors"] / rtf["bare"], 3),
-               "cpu_s_bare": round(cpu["bare"], 3), "cpu_s_with_sensors": round(cpu["sensors"], 3),
-               "cpu_sensors_over_bare": round(cpu["bare"] / cpu["sensors"], 3),
-               "realtime_factor_reading": round(rtf["reading"], 3),
-               "reading_over_bare": round(rtf["reading"] / rtf["bare"], 3),
-               "cpu_s_reading": round(cpu["reading"], 3),
-               "cpu_reading_over_bare": round(cpu["bare"] / cpu["reading"], 3),
-               "realtime_factor_logging": round(rtf["logging"], 3),
-               "logging_over_bare": round(rtf["logging"] / rtf["bare"], 3),
-               "cpu_s_logging": round(cpu["logging"], 3),
-               "cpu_logging_over_bare": round(cpu["bare"] / cpu["logging"], 3),
-               "load_average_1min": round(os.getloadavg()[0], 2)}
+               "rounds": args.repeats}
+    for station in stations:
+        figures[f"realtime_factor_{station}"] = round(
+            args.duration / min(w for w, _ in runs[station]), 3)
+    for station in stations[1:]:
+        for unit, index in (("wall", 0), ("cpu", 1)):
+            ratios = [bare[index] / run[index] for bare, run in zip(runs["bare"], runs[station])]
+            figures[f"{station}_over_bare_{unit}"] = round(float(np.median(ratios)), 3)
+            figures[f"{station}_over_bare_{unit}_range"] = [round(min(ratios), 3),
+                                                            round(max(ratios), 3)]
+    figures["load_average_1min"] = round(os.getloadavg()[0], 2)
     if args.json:
         print(json.dumps(figures))
-    else:
-        print(f"tactile frame ({c.height} x {c.width}): {tactile_ms:.2f} ms  (target <= 3 ms)")
-        print(f"audio chunk synthesis (1/15 s):  {audio_ms:.3f} ms  (target <= 1 ms)")
-        print(f"real-time factor, {args.scenario_name}, {args.duration:.1f} s: bare "
-              f"{rtf['bare']:.2f}x, with sensors {rtf['sensors']:.2f}x, ratio "
-              f"{figures['sensors_over_bare']:.2f}  (target >= 0.9); in CPU time "
-              f"{figures['cpu_sensors_over_bare']:.2f}")
-        print(f"  with every frame read: {rtf['reading']:.2f}x, ratio "
-              f"{figures['reading_over_bare']:.2f}; in CPU time "
-              f"{figures['cpu_reading_over_bare']:.2f}")
-        print(f"  with the sensors logged every frame: {rtf['logging']:.2f}x, ratio "
-              f"{figures['logging_over_bare']:.2f}; in CPU time "
-              f"{figures['cpu_logging_over_bare']:.2f}; load average {os.getloadavg()[0]:.1f}")
+        return
+    print(f"tactile frame ({c.height} x {c.width}): {tactile_ms:.2f} ms  (target <= 3 ms)")
+    print(f"audio chunk synthesis (1/15 s):  {audio_ms:.3f} ms  (target <= 1 ms)")
+    print(f"real-time factor, {args.scenario_name}, {args.duration:.1f} s, best of {args.repeats}: "
+          + ", ".join(f"{s} {figures[f'realtime_factor_{s}']:.2f}x" for s in stations))
+    names = {"sensors": "with sensors", "reading": "every frame read", "logging": "logged"}
+    for unit in ("wall", "cpu"):
+        print(f"ratio to bare, median of {args.repeats} rounds ({unit} time; target >= 0.9): "
+              + ", ".join(f"{names[s]} {figures[f'{s}_over_bare_{unit}']:.2f} "
+                          f"({figures[f'{s}_over_bare_{unit}_range'][0]:.2f}-"
+                          f"{figures[f'{s}_over_bare_{unit}_range'][1]:.2f})"
+                          for s in stations[1:]))
+    print(f"load average {figures['load_average_1min']:.1f}")
+
 
 if __name__ == "__main__":
     main()
