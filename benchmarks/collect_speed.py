@@ -15,7 +15,7 @@ import logging
 
 import pydrake.common  # noqa: F401
 
-from mimictouch_drake import DIAGRAMS_DIR
+from mimictouch_drake import INSERTION_SCENARIOS
 from mimictouch_drake.demos.collect import PAPER_MIX, SOURCES, Collect
 from mimictouch_drake.demos.human_config import HumanDemoConfig
 from mimictouch_drake.scenario import LoadScenario
@@ -28,7 +28,7 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=5, help="demos per source")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    scenario = LoadScenario(filename=DIAGRAMS_DIR / "insertion.yaml", scenario_name="Default")
+    scenario = LoadScenario(filename=INSERTION_SCENARIOS, scenario_name="Default")
     rows = {}
     for source in SOURCES:
         report = Collect(source, scenario, scenario_name="Default", n=args.n, seed=0,

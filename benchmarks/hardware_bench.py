@@ -22,7 +22,7 @@ import numpy as np
 import pydrake.common  # noqa: F401
 from drake import lcmt_panda_command, lcmt_panda_status
 
-from mimictouch_drake import DIAGRAMS_DIR
+from mimictouch_drake import INSERTION_SCENARIOS
 from mimictouch_drake.hardware.bench import BenchEpisode
 from mimictouch_drake.hardware.lcm_bus import MakeLcm
 from mimictouch_drake.hardware.panda_command_guard import PandaPositionCommand
@@ -91,7 +91,7 @@ def main() -> None:
     parser.add_argument("--scenario_name", default="Default")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    scenario = LoadScenario(filename=DIAGRAMS_DIR / "insertion.yaml",
+    scenario = LoadScenario(filename=INSERTION_SCENARIOS,
                             scenario_name=args.scenario_name)
     duration = scenario.controller.max_actions / scenario.controller.policy_rate
     direct = InsertionEpisode(scenario).run(duration=duration)

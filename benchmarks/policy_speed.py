@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 import pydrake.common  # noqa: F401
 
-from mimictouch_drake import DIAGRAMS_DIR
+from mimictouch_drake import INSERTION_SCENARIOS
 from mimictouch_drake.learning.knn import DemoLibrary
 
 logging.getLogger("drake").setLevel(logging.ERROR)
@@ -205,7 +205,7 @@ def controller_and_rollouts(args) -> dict:
     from mimictouch_drake.scenario import LoadScenario
 
     results = {}
-    scenario = LoadScenario(filename=DIAGRAMS_DIR / "insertion.yaml", scenario_name="Default")
+    scenario = LoadScenario(filename=INSERTION_SCENARIOS, scenario_name="Default")
     encoders = LoadEncoders(args.encoders)
     frames = audio = None
     if args.library:

@@ -32,7 +32,7 @@ import timeit
 import numpy as np
 import pydrake.common  # noqa: F401
 
-from mimictouch_drake import DIAGRAMS_DIR
+from mimictouch_drake import INSERTION_SCENARIOS
 from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.simulation import InsertionEpisode
 
@@ -80,7 +80,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.repeats < 1:
         parser.error(f"--repeats must be >= 1, got {args.repeats}")
-    scenario = LoadScenario(filename=DIAGRAMS_DIR / "insertion.yaml",
+    scenario = LoadScenario(filename=INSERTION_SCENARIOS,
                             scenario_name=args.scenario_name)
 
     episode = InsertionEpisode(scenario)

@@ -15,7 +15,7 @@ import logging
 import pydrake.common  # noqa: F401
 from pydrake.common.yaml import yaml_load
 
-from mimictouch_drake import DIAGRAMS_DIR
+from mimictouch_drake import INSERTION_SCENARIOS
 from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.simulation import InsertionEpisode
 
@@ -24,7 +24,7 @@ logging.getLogger("drake").setLevel(logging.ERROR)
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    scenario_file = DIAGRAMS_DIR / "insertion.yaml"
+    scenario_file = INSERTION_SCENARIOS
     parser.add_argument("--scenarios", nargs="*", default=list(yaml_load(filename=str(scenario_file))))
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()

@@ -178,13 +178,13 @@ PER_PHASE = 8
 @pytest.fixture(scope="module")
 def simulated_frames(tmp_path_factory):
     """Tactile frames of two simulated human demos, PER_PHASE of each contact phase (ground truth)."""
-    from mimictouch_drake import DIAGRAMS_DIR
+    from mimictouch_drake import INSERTION_SCENARIOS
     from mimictouch_drake.data.dataset import read_dataset
     from mimictouch_drake.demos.collect import Collect
     from mimictouch_drake.scenario import LoadScenario
 
     path = tmp_path_factory.mktemp("demos") / "demos.h5"
-    scenario = LoadScenario(filename=DIAGRAMS_DIR / "insertion.yaml", scenario_name="Default")
+    scenario = LoadScenario(filename=INSERTION_SCENARIOS, scenario_name="Default")
     Collect("human", scenario, scenario_name="Default", n=2, seed=0, out=path, progress=False)
     trajectories = read_dataset(path, load_raw=False)
     images = np.concatenate([t.tactile for t in trajectories])
