@@ -27,22 +27,24 @@ DEMOS, ROLLOUTS, FIRST_SEED = 12, 8, 0
 # Measured (random cpu encoders, 12 Default demos, seeds 0-7 in each direction):
 #
 #   key                     +x   -x   +y   -y   total
-#   touch, sound and pose    5    4    2    4   15/32
-#   touch and pose           7    5    1    5   18/32
+#   touch, sound and pose    6    7    1    4   18/32
+#   touch and pose           6    5    1    5   17/32
 #   sound and pose           5    3    1    4   13/32
 #   pose only                6    1    0    1    8/32
 #   touch and sound          0    0    0    0    0/32
 #   open loop (demo 0)       0                   (on +x only)
 #
-# Touch and pose against pose only is the paper's "T" against "none": 18 against 8 (Fisher's
-# exact test, two-sided p = 0.02); all three against pose only, 15 against 8, is suggestive
-# rather than significant (p = 0.12). Touch leads in -x, +y and -y. +x is the one direction
-# where the pose key does about as well: the demos approach the hole from -x, so following their
-# slide by pose passes over a hole moved further along +x (the peg drops in, and the pose key
-# then picks the demos' insertion). The kNN failures: the peg turning in the grasp on the rim,
-# jamming tilted ("not deep enough"), or sliding past the hole. Each of the 15 successes climbs
-# through its demos' serial numbers with a Spearman trend above 0.7. With 6 demos all three and
-# pose only tied (16/32 each, measured before the tactile noise's per-frame offsets changed).
+# All three against pose only is 18 against 8 (Fisher's exact test, two-sided p = 0.02); touch
+# and pose against pose only (the paper's "T" against "none"), 17 against 8, p = 0.04. Touch
+# leads in -x and -y. +x is the one direction where the pose key does as well: the demos
+# approach the hole from -x, so following their slide by pose passes over a hole moved further
+# along +x (the peg drops in, and the pose key then picks the demos' insertion). The kNN
+# failures: the peg turning in the grasp on the rim, jamming tilted ("not deep enough"), or
+# sliding past the hole. Each success climbs through its demos' serial numbers with a Spearman
+# trend above 0.7. (Measured with the tactile raster of tactile_kernels.FillPlanes; before it,
+# with cv2.fillPoly, all three made 15/32 and touch and pose 18/32, pose only the same 8/32.)
+# With 6 demos all three and pose only tied (16/32 each, measured before the tactile noise's
+# per-frame offsets changed).
 POSE_ONLY, TOUCH_AND_POSE = (0.0, 0.0, 1.0), (1.0, 0.0, 1.0)
 
 
