@@ -19,15 +19,11 @@ SHADING_STEP = 2  # the indentation and its shading are computed on a grid this 
 
 @dataclass(frozen=True)
 class PadGrid:
+    """The gel's pixel grid (pixel centres as in the module docstring)."""
+
     width: int
     height: int
     pixel_size: float
-
-    def ToPixels(self, p_P: np.ndarray) -> np.ndarray:
-        """(N, 3) points in P -> (N, 2) continuous (u, v) pixel coordinates."""
-        u = p_P[:, 0] / self.pixel_size + self.width / 2 - 0.5
-        v = -p_P[:, 1] / self.pixel_size + self.height / 2 - 0.5
-        return np.stack([u, v], axis=1)
 
 
 def SurfaceFaces(surface) -> tuple:
