@@ -215,13 +215,9 @@ def ProjectFaces(vertices_W, pressure, counts, indices, R_PW, p_PW, pixel_size, 
                 planes[k, f, 2] = w0 - a * uv[i0, 0] - b * uv[i0, 1]
     order = np.argsort(keys, kind="mergesort")
     sorted_vertices = np.empty((start, 2))
-    sorted_counts = np.empty(faces, np.int64)
     row = 0
     for f in order:
         for k in range(counts[f]):
             sorted_vertices[row] = uv[indices[starts[f] + k]]
             row += 1
-    for g in range(faces):
-        sorted_counts[g] = counts[order[g]]
-    return (sorted_vertices, sorted_counts, planes[0][order].copy(),
-            planes[1][order].copy())
+    return sorted_vertices, counts[order], planes[0][order], planes[1][order]
