@@ -17,7 +17,7 @@ import pydrake.common  # noqa: F401
 
 from mimictouch_drake import INSERTION_SCENARIOS
 from mimictouch_drake.demos.collect import PAPER_MIX, SOURCES, Collect
-from mimictouch_drake.demos.human_config import HumanDemoConfig
+from mimictouch_drake.demos.human.config import HumanDemoConfig
 from mimictouch_drake.scenario import LoadScenario
 
 logging.getLogger("drake").setLevel(logging.ERROR)

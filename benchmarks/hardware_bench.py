@@ -23,7 +23,7 @@ import pydrake.common  # noqa: F401
 from drake import lcmt_panda_command, lcmt_panda_status
 
 from mimictouch_drake import INSERTION_SCENARIOS
-from mimictouch_drake.hardware.bench import BenchEpisode
+from mimictouch_drake.bench.episode import BenchEpisode
 from mimictouch_drake.hardware.lcm_bus import MakeLcm
 from mimictouch_drake.hardware.panda_command_guard import PandaPositionCommand
 from mimictouch_drake.scenario import LoadScenario
@@ -34,7 +34,7 @@ logging.getLogger("drake").setLevel(logging.ERROR)
 
 def simulated_latency(scenario, duration: float) -> dict:
     episode = BenchEpisode(scenario)
-    lcm = episode.diagram.lcm
+    lcm = episode.diagram.get_lcm()
     commands, statuses = [], []
     lcm.Subscribe("PANDA_COMMAND", lambda d: commands.append(lcmt_panda_command.decode(d)))
     lcm.Subscribe("PANDA_STATUS", lambda d: statuses.append(lcmt_panda_status.decode(d)))

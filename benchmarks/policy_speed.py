@@ -37,7 +37,7 @@ import numpy as np
 import pydrake.common  # noqa: F401
 
 from mimictouch_drake import INSERTION_SCENARIOS
-from mimictouch_drake.learning.knn import DemoLibrary
+from mimictouch_drake.policies.knn.library import DemoLibrary
 
 logging.getLogger("drake").setLevel(logging.ERROR)
 
@@ -113,7 +113,7 @@ def controller_step(scenario, library: DemoLibrary, encoders, frames=None, audio
 
     from mimictouch_drake.controller import MakeController
     from mimictouch_drake.panda import EE_FRAME, MakeArmControlPlant
-    from mimictouch_drake.systems.knn_policy import MakeKnnPolicy
+    from mimictouch_drake.policies.knn.system import MakeKnnPolicy
 
     controller = MakeController(scenario, policy=MakeKnnPolicy(library, encoders))
     plant = MakeArmControlPlant(model=scenario.robot.model)
@@ -201,7 +201,8 @@ def main() -> None:
 
 def controller_and_rollouts(args) -> dict:
     """The controller step's figures and, unless --rollouts 0, the rollouts' wall time."""
-    from mimictouch_drake.eval.rollouts import Evaluate, LoadEncoders, PolicySpec
+    from mimictouch_drake.eval.rollouts import Evaluate
+    from mimictouch_drake.policies.factory import LoadEncoders, PolicySpec
     from mimictouch_drake.scenario import LoadScenario
 
     results = {}

@@ -25,7 +25,7 @@ from mimictouch_drake.scenario import Scenario
 from mimictouch_drake.systems.action_composer import ActionComposer
 from mimictouch_drake.systems.differential_ik import MakeDifferentialIK
 from mimictouch_drake.systems.pose_target_integrator import PoseTargetIntegrator
-from mimictouch_drake.systems.scripted_insertion import ScriptedInsertion
+from mimictouch_drake.policies.scripted import ScriptedInsertion
 
 
 def MakeScriptedInsertion(scenario: Scenario) -> ScriptedInsertion:
@@ -68,7 +68,9 @@ def MakeController(scenario: Scenario, *, policy: System | None = None,
         PoseTargetIntegrator(rate=c.policy_rate, workspace_lower=c.workspace_lower,
                              workspace_upper=c.workspace_upper, max_lead=c.max_lead,
                              max_lead_angle=np.radians(c.max_lead_angle_deg)))
-    ik = builder.AddSystem(MakeDifferentialIK(scenario))
+    ik = builder.AddSystem(MakeDifferentialIK(
+        robot=scenario.robot, max_translational_speed=c.max_translational_speed,
+        max_angular_speed=c.max_angular_speed))
     builder.Connect(policy.GetOutputPort("action"), composer.GetInputPort("offline_action"))
     builder.Connect(residual.get_output_port(0), composer.GetInputPort("residual_action"))
     builder.Connect(composer.GetOutputPort("action"), integrator.GetInputPort("action"))

@@ -1,6 +1,7 @@
 """The Panda model: loading it, its end-effector frame, the arm-only control plant, start-pose IK."""
 
-from __future__ import annotations
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
@@ -11,6 +12,7 @@ from pydrake.multibody.tree import FixedOffsetFrame
 from pydrake.solvers import Solve
 
 from mimictouch_drake import MODELS_DIR
+from mimictouch_drake.validation import require, require_vector
 
 ARM_URDF = MODELS_DIR / "panda" / "panda_arm.urdf"
 HAND_URDF = MODELS_DIR / "panda" / "panda_hand.urdf"
@@ -39,6 +41,47 @@ X_EP = RigidTransform(RotationMatrix.MakeXRotation(np.pi),
 PEG_BOTTOM_IN_PEG = {"cylinder": 0.04, "threaded": 0.06}  # distance below the peg body origin
 PEG_RADIUS = 0.0175
 GRASP_SQUEEZE = 2e-4  # m, initial penetration of each pad into the peg
+
+
+@dataclass
+class RobotConfig:
+    # Panda model: "bundled" (models/panda, offline) or "drake_models" (needs a network).
+    model: str = "bundled"
+    # Joint configuration the start-pose IK starts from and is pulled towards, rad.
+    nominal_q: list[float] = field(
+        default_factory=lambda: [0.0, 0.1, 0.0, -2.3, 0.0, 2.4, 0.785])
+    # Joint stiffness of the position driver, N m/rad: a compliant joint impedance (the Panda takes
+    # user stiffnesses), about 300-440 N/m at the peg's bottom near the hole, like the simulated
+    # human hand's 400 N/m. Demonstrated actions then press about as hard on the robot as they did
+    # in the hand; with libfranka's default [3000, 3000, 3000, 2500, 2500, 2000, 2000] (about
+    # 6,000 N/m) a few millimetres of lead press tens of newtons, and on Shift the rim's friction
+    # held the peg's bottom while the arm slid on and turned the peg in the grasp (kNN 0/8).
+    kp: list[float] = field(
+        default_factory=lambda: [200.0, 200.0, 200.0, 200.0, 60.0, 40.0, 15.0])
+    # Joint damping of the position driver, N m s/rad.
+    kd: list[float] = field(
+        default_factory=lambda: [20.0, 20.0, 20.0, 20.0, 5.0, 3.0, 1.0])
+    # Grasp force the gripper squeezes the peg with, N (Franka hand: up to 70 N continuous). Near the
+    # human's precision grip (10 N), so that the grasp prints on the gel much as the human's grip
+    # did (at 40 N the print alone set robot frames 2.5 apart from the human's in embedding space,
+    # the human's own frames 0.03, and kNN on Shift scored 0/8), yet firm enough that contact on
+    # the rim does not turn the peg in the grasp (at 10 N it did in 6 of 8 Shift rollouts).
+    gripper_force: float = 20.0
+    # Period of joint position commands (differential IK and driver interpolation), s.
+    command_period: float = 0.005
+
+    def validate(self, name: str = "robot") -> None:
+        require(self.model in ("bundled", "drake_models"), f"{name}.model",
+                 f"expected 'bundled' or 'drake_models', got '{self.model}'")
+        require_vector(self.nominal_q, 7, f"{name}.nominal_q")
+        require_vector(self.kp, 7, f"{name}.kp")
+        require_vector(self.kd, 7, f"{name}.kd")
+        require(all(x >= 0 for x in self.kp + self.kd), f"{name}.kp/kd", "gains must be >= 0")
+        require(math.isfinite(self.gripper_force) and 0 <= self.gripper_force <= 140,
+                 f"{name}.gripper_force",
+                 f"must be in [0, 140] N (the Franka hand's maximum), got {self.gripper_force}")
+        require(self.command_period > 0, f"{name}.command_period",
+                 f"must be > 0 s, got {self.command_period}")
 
 
 def PegBottomOffset(peg: str) -> float:

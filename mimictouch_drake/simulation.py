@@ -3,17 +3,21 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import Diagram, DiagramBuilder, System
+from pydrake.geometry import Meshcat
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import ConstantVectorSource
 
 from mimictouch_drake.controller import MakeController
 from mimictouch_drake.data.raw_streams import RawStreams
 from mimictouch_drake.panda import FINGER_BODIES, X_EP, X_HE
-from mimictouch_drake.scenario import FIXTURES, Scenario
-from mimictouch_drake.station import FixturePose, MakeStation
+from mimictouch_drake.world import FIXTURES
+from mimictouch_drake.scenario import Scenario
+from mimictouch_drake.world import FixturePose
+from mimictouch_drake.station import MakeStation
 from mimictouch_drake.success import EvaluateInsertion, InsertionOutcome
 from mimictouch_drake.systems.contact_force_on_body import ContactForceOnBody
 from mimictouch_drake.systems.sensor_logger import SensorLogger
@@ -59,7 +63,8 @@ def _ConnectPolicyInputs(builder: DiagramBuilder, station: Diagram, controller: 
 
 
 def MakeInsertionDiagram(scenario: Scenario, *, policy: System | None = None,
-                         meshcat=None, log_sensors: bool = False, sensors: bool = True) -> Diagram:
+                         meshcat: Meshcat | None = None, log_sensors: bool = False,
+                         sensors: bool = True) -> Diagram:
     """The station wired to the controller (the scripted insertion unless `policy` is given),
     with a SensorLogger named "sensor_logger" recording pose, touch and sound if `log_sensors`."""
     builder = DiagramBuilder()
@@ -102,21 +107,31 @@ class EpisodeResult:
 class InsertionEpisode:
     """One episode: builds the diagram and a simulator, steps at the policy rate, judges success."""
 
-    def __init__(self, scenario: Scenario, *, policy: System | None = None, meshcat=None,
+    def __init__(self, scenario: Scenario, *, policy: System | None = None,
+                 meshcat: Meshcat | None = None,
                  log_sensors: bool = False, sensors: bool = True):
         self.scenario = scenario
-        self.diagram = MakeInsertionDiagram(scenario, policy=policy, meshcat=meshcat,
-                                            log_sensors=log_sensors, sensors=sensors)
+        self.diagram = self._MakeDiagram(policy=policy, meshcat=meshcat, log_sensors=log_sensors,
+                                         sensors=sensors)
         self.simulator = Simulator(self.diagram)
         ApplySimulatorConfig(scenario.simulator_config, self.simulator)
-        station = self.diagram.GetSubsystemByName("station")
-        self.plant = station.GetSubsystemByName("plant")
+        self.plant = self._SimulatedStation().GetSubsystemByName("plant")
         self._controller = self.diagram.GetSubsystemByName("controller")
-        self._X_WF = FixturePose(scenario)
+        self._X_WF = FixturePose(scenario.fixture)
         self._info = FIXTURES[scenario.fixture.name]
 
+    def _MakeDiagram(self, *, policy: System | None, meshcat: Meshcat | None,
+                     log_sensors: bool, sensors: bool) -> Diagram:
+        """The episode's diagram (a subclass may build another around the same plant)."""
+        return MakeInsertionDiagram(self.scenario, policy=policy, meshcat=meshcat,
+                                    log_sensors=log_sensors, sensors=sensors)
+
+    def _SimulatedStation(self) -> Diagram:
+        """The simulated station inside the diagram, whose plant judges the episode."""
+        return self.diagram.GetSubsystemByName("station")
+
     @property
-    def context(self):
+    def context(self) -> Context:
         return self.simulator.get_context()
 
     def streams(self) -> RawStreams:
@@ -140,7 +155,8 @@ class InsertionEpisode:
             hole_radius=self._info.hole_radius, success_depth=self.scenario.fixture.success_depth,
             actions=int(count), max_actions=self.scenario.controller.max_actions)
 
-    def run(self, *, duration: float | None = None, on_step=None) -> EpisodeResult:
+    def run(self, *, duration: float | None = None,
+            on_step: Callable[[], None] | None = None) -> EpisodeResult:
         """Runs until success or `max_actions` (or for `duration` seconds when given), one policy
         period at a time; `on_step()`, when given, is called after each period."""
         c = self.scenario.controller

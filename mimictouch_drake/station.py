@@ -15,19 +15,17 @@ The simulation's ground truth that no hardware gives, the pad's pressure map and
 is on the `tactile_sensor` subsystem's `pressure_map` and `pad_force` outputs.
 
 `MakeStation(scenario, hardware=True)` (or `hardware: {enabled: true}` in the scenario) builds the
-hardware station instead (`mimictouch_drake.hardware.station`): the Panda and its hand over LCM
+hardware station instead (`mimictouch_drake.hardware.station.HardwareStation`): the Panda and its hand over LCM
 with Drake's Franka drivers, a GelSight Mini camera and a contact microphone, behind the same
 port names, types and sizes.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
-from pydrake.geometry import (CollisionFilterDeclaration, MeshcatVisualizer,
+from pydrake.geometry import (CollisionFilterDeclaration, Meshcat, MeshcatVisualizer,
                               MeshcatVisualizerParams, Role)
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.lcm import DrakeLcmInterface
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.multibody.tree import JointActuatorIndex, PdControllerGains
@@ -35,52 +33,18 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
 
 from mimictouch_drake import MODELS_DIR
-from mimictouch_drake.panda import (ARM_JOINTS, EE_FRAME, FINGER_BODIES, HAND_BODY, TACTILE_PAD_FRAME,
-                                    X_EP, X_HE,
-                                    AddPanda, GraspFingerPosition, MakeArmControlPlant,
-                                    SolveArmConfiguration)
-from mimictouch_drake.scenario import FIXTURES, Scenario
-from mimictouch_drake.systems.contact_microphone import ContactMicrophone
+from mimictouch_drake.hardware.audio_sources import AudioSource
+from mimictouch_drake.hardware.frame_sources import FrameSource
+from mimictouch_drake.hardware.station import HardwareStation
+from mimictouch_drake.panda import (ARM_JOINTS, EE_FRAME, FINGER_BODIES, HAND_BODY,
+                                    TACTILE_PAD_FRAME, X_EP, X_HE, AddPanda, MakeArmControlPlant)
+from mimictouch_drake.scenario import Scenario
+from mimictouch_drake.sensors.microphone.microphone import ContactMicrophone
+from mimictouch_drake.sensors.tactile.sensor import TactileSensor
 from mimictouch_drake.systems.end_effector_pose import EndEffectorPose
 from mimictouch_drake.systems.gripper_driver import GripperDriver
 from mimictouch_drake.systems.payload_gravity_compensation import PayloadGravityCompensation
-from mimictouch_drake.systems.tactile_sensor import TactileSensor
-
-PEG_SDF = {"cylinder": MODELS_DIR / "pegs" / "peg.sdf",
-           "threaded": MODELS_DIR / "pegs" / "peg_threaded.sdf"}
-X_W_TABLE = RigidTransform([0.4, 0.0, -0.025])
-
-
-def FixturePose(scenario: Scenario) -> RigidTransform:
-    """X_WF: the hole frame (rim centre, +z out of the hole) in world."""
-    f = scenario.fixture
-    return RigidTransform(RollPitchYaw(np.radians(f.rpy_deg)), f.translation)
-
-
-def StartPose(scenario: Scenario) -> RigidTransform:
-    """The randomized start pose of E; the same seed always gives the same pose."""
-    s = scenario.start
-    rng = np.random.default_rng(s.seed)
-    dp = rng.uniform(-1, 1, 3) * np.asarray(s.translation_range)
-    drpy = rng.uniform(-1, 1, 3) * np.radians(s.rpy_range_deg)
-    return RigidTransform(RollPitchYaw(np.radians(s.rpy_deg) + drpy),
-                          np.asarray(s.translation) + dp)
-
-
-@dataclass
-class StartState:
-    """The station's initial configuration, derived from the scenario."""
-
-    X_WE: RigidTransform
-    q_arm: np.ndarray
-    finger_q: float
-
-
-def ComputeStartState(scenario: Scenario) -> StartState:
-    X_WE = StartPose(scenario)
-    q = SolveArmConfiguration(MakeArmControlPlant(model=scenario.robot.model), X_WE,
-                              scenario.robot.nominal_q)
-    return StartState(X_WE=X_WE, q_arm=q, finger_q=GraspFingerPosition())
+from mimictouch_drake.world import FIXTURES, PEG_SDF, X_W_TABLE, ComputeStartState, FixturePose
 
 
 def _exclude_robot_self_collisions(plant, scene_graph, instances) -> None:
@@ -97,12 +61,11 @@ def AddSensorSystems(builder, plant, fixture, scenario: Scenario, *, pad_frame, 
         pad_geometries=plant.GetCollisionGeometriesForBody(pad_body), config=scenario.tactile))
     builder.Connect(plant.get_contact_results_output_port(), tactile.GetInputPort("contact_results"))
     builder.Connect(plant.get_body_poses_output_port(), tactile.GetInputPort("body_poses"))
-    m = scenario.microphone
-    p_WM = FixturePose(scenario) @ np.array([0.0, 0.0, -FIXTURES[scenario.fixture.name].hole_depth])
+    p_WM = FixturePose(scenario.fixture) @ np.array(
+        [0.0, 0.0, -FIXTURES[scenario.fixture.name].hole_depth])
     microphone = builder.AddNamedSystem("contact_microphone", ContactMicrophone(
         plant=plant, fixture_bodies=[plant.GetBodyByName("fixture", fixture).index()], p_WM=p_WM,
-        sample_rate=m.sample_rate, window_duration=m.window_duration, update_rate=m.update_rate,
-        contact_sample_period=m.contact_sample_period, noise_floor=m.noise_floor, seed=m.seed))
+        config=scenario.microphone))
     for name, port in (("contact_results", plant.get_contact_results_output_port()),
                        ("body_poses", plant.get_body_poses_output_port()),
                        ("body_spatial_velocities", plant.get_body_spatial_velocities_output_port())):
@@ -120,9 +83,10 @@ def _AddSensors(builder, plant, fixture, scenario: Scenario):
     builder.ExportOutput(microphone.GetOutputPort("audio_chunk"), "audio.chunk")
 
 
-def MakeStation(scenario: Scenario, *, meshcat=None, sensors: bool = True,
+def MakeStation(scenario: Scenario, *, meshcat: Meshcat | None = None, sensors: bool = True,
                 export_contact_results: bool = False, hardware: bool | None = None,
-                **hardware_options) -> Diagram:
+                lcm: DrakeLcmInterface | None = None, frame_source: FrameSource | None = None,
+                audio_source: AudioSource | None = None, sensor_offset: float = 0.0) -> Diagram:
     """Builds the simulated station for `scenario` (see the module docstring for its ports).
 
     `sensors=False` leaves out the tactile sensor and the microphone (and their ports), for
@@ -130,20 +94,25 @@ def MakeStation(scenario: Scenario, *, meshcat=None, sensors: bool = True,
     results as `plant.contact_results`, a simulation-only port (for what a simulated operator
     feels), so it is off by default and the port set stays that of the hardware station.
 
-    `hardware=True` (default: `scenario.hardware.enabled`) builds the hardware station instead;
-    `hardware_options` go to `MakeHardwareStation` (`lcm`, `frame_source`, `audio_source`,
-    `sensor_offset`). `meshcat` is not used on hardware.
+    `hardware=True` (default: `scenario.hardware.enabled`) builds the `HardwareStation` instead,
+    with `lcm`, `frame_source`, `audio_source` and `sensor_offset` (see HardwareStation);
+    those apply to the hardware station only. `meshcat` is not used on hardware.
     """
     if hardware is None:
         hardware = scenario.hardware.enabled
     if hardware:
-        from mimictouch_drake.hardware.station import MakeHardwareStation
-
-        return MakeHardwareStation(scenario, sensors=sensors, **hardware_options)
-    if hardware_options:
-        raise TypeError(f"MakeStation: {sorted(hardware_options)} apply to hardware=True only")
+        scenario.validate()
+        return HardwareStation(hardware=scenario.hardware, robot=scenario.robot,
+                               tactile=scenario.tactile, microphone=scenario.microphone,
+                               sensors=sensors, lcm=lcm, frame_source=frame_source,
+                               audio_source=audio_source, sensor_offset=sensor_offset)
+    given = [name for name, value in (("lcm", lcm), ("frame_source", frame_source),
+                                      ("audio_source", audio_source)) if value is not None]
+    given += ["sensor_offset"] if sensor_offset else []
+    if given:
+        raise TypeError(f"MakeStation: {given} apply to hardware=True only")
     scenario.validate()
-    start = ComputeStartState(scenario)
+    start = ComputeStartState(scenario.start, scenario.robot)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     arm, hand = AddPanda(plant, model=scenario.robot.model)
@@ -152,7 +121,7 @@ def MakeStation(scenario: Scenario, *, meshcat=None, sensors: bool = True,
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table", table), X_W_TABLE)
     (fixture,) = parser.AddModels(str(MODELS_DIR / FIXTURES[scenario.fixture.name].sdf))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("fixture", fixture),
-                     FixturePose(scenario))
+                     FixturePose(scenario.fixture))
     (peg,) = parser.AddModels(str(PEG_SDF[scenario.peg]))
     # Franka's controller compensates the gravity of its own links and hand (and of a configured
     # load: the payload compensation below).

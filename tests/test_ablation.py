@@ -11,7 +11,7 @@ from mimictouch_drake.data.dataset import write_dataset
 from mimictouch_drake.eval.ablation import RunAblation
 from mimictouch_drake.eval.offline import ABLATION_WEIGHTS, offline_mse
 from mimictouch_drake.learning.encoders import Encoders
-from mimictouch_drake.learning.knn import DemoLibrary
+from mimictouch_drake.policies.knn.library import DemoLibrary
 from mimictouch_drake.scenario import LoadScenario
 
 from test_rollouts import _descent, _trajectory

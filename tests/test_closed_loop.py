@@ -10,7 +10,7 @@ from mimictouch_drake.eval.rollouts import RolloutScenario
 from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.simulation import InsertionEpisode
 from mimictouch_drake.systems.differential_ik import POSITION_MARGIN
-from mimictouch_drake.systems.open_loop_policy import OpenLoopPolicy
+from mimictouch_drake.policies.open_loop import OpenLoopPolicy
 
 
 def _record(episode: InsertionEpisode, also=None):
@@ -74,8 +74,8 @@ def test_the_knn_controller_acts_only_at_policy_steps_from_what_the_station_sens
     image and audio window: its action changes only at 15 Hz steps, and it is the library's
     prediction for what the encoders make of the station's outputs at that step."""
     from mimictouch_drake.learning.encoders import Encoders
-    from mimictouch_drake.learning.knn import DemoLibrary
-    from mimictouch_drake.systems.knn_policy import MakeKnnPolicy
+    from mimictouch_drake.policies.knn.library import DemoLibrary
+    from mimictouch_drake.policies.knn.system import MakeKnnPolicy
 
     from test_rollouts import _descent, _trajectory
 

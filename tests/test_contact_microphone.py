@@ -13,10 +13,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from mimictouch_drake import MODELS_DIR
-from mimictouch_drake.audio_synthesis import (friction_filter, friction_noise,
-                                              resonator_coefficients, ring_modes)
-from mimictouch_drake.systems.contact_microphone import ContactMicrophone
-from mimictouch_drake.systems.fixture_contact_sampler import UnpackContactSamples
+from mimictouch_drake.sensors.microphone.synthesis import (friction_filter, friction_noise,
+                                                           resonator_coefficients, ring_modes)
+from mimictouch_drake.sensors.microphone.config import ContactMicrophoneConfig
+from mimictouch_drake.sensors.microphone.microphone import ContactMicrophone
+from mimictouch_drake.sensors.microphone.fixture_contact_sampler import UnpackContactSamples
 
 FS = 44100
 CHUNK = 2940  # 44.1 kHz / 15 Hz
@@ -77,7 +78,7 @@ class Rig:
             builder.Connect(source.get_output_port(), plant.get_desired_state_input_port(peg))
         self.mic = builder.AddSystem(ContactMicrophone(
             plant=plant, fixture_bodies=[plant.GetBodyByName("fixture", fixture).index()],
-            p_WM=P_WM, noise_floor=FLOOR, seed=seed))
+            p_WM=P_WM, config=ContactMicrophoneConfig(noise_floor=FLOOR, seed=seed)))
         builder.Connect(plant.get_contact_results_output_port(),
                         self.mic.GetInputPort("contact_results"))
         builder.Connect(plant.get_body_poses_output_port(), self.mic.GetInputPort("body_poses"))
@@ -189,13 +190,13 @@ def test_scraping_has_more_high_frequency_energy_than_resting(slides):
 
 
 def test_sampler_levels_are_the_attenuated_weight_and_the_slip(slides):
-    period = 0.002  # the microphone's default contact_sample_period
+    period = ContactMicrophoneConfig().contact_sample_period  # the default, 10 ms
     for speed, rig in slides.items():
         sampler = rig.mic.GetSubsystemByName("fixture_contact_sampler")
         count, times, forces, drives = UnpackContactSamples(
             sampler.GetOutputPort("contact_samples").Eval(
                 sampler.GetMyContextFromRoot(rig.context)))
-        assert count == round(0.8 / period) + 1  # samples at 0, 2 ms, ..., 0.8 s
+        assert count == round(0.8 / period) + 1  # samples at 0, 10 ms, ..., 0.8 s
         order = np.argsort(times)
         np.testing.assert_allclose(np.diff(times[order]), period, rtol=1e-9)
         assert times[order[-1]] == pytest.approx(0.8)
@@ -332,11 +333,12 @@ def plant():
     (dict(mode_frequencies=[1200.0, 30000.0]), "mode_frequencies"),
     (dict(mode_decay_times=[0.04, 0.0, 0.02, 0.01]), "mode_decay_times"),
     (dict(noise_floor=-1e-4), "noise_floor"),
-    (dict(friction_band=(8000.0, 1000.0)), "friction_band"),
+    (dict(friction_band=[8000.0, 1000.0]), "friction_band"),
     (dict(fixture_bodies=[]), "fixture_bodies"),
 ])
 def test_bad_configuration_names_the_parameter(plant, kwargs, name):
     args = dict(plant=plant, fixture_bodies=[plant.GetBodyByName("fixture").index()], p_WM=P_WM)
-    args.update(kwargs)
+    settings = {k: v for k, v in kwargs.items() if k not in args}
+    args.update({k: v for k, v in kwargs.items() if k in args})
     with pytest.raises(ValueError, match=name):
-        ContactMicrophone(**args)
+        ContactMicrophone(**args, config=ContactMicrophoneConfig(**settings))

@@ -21,9 +21,9 @@ import mimictouch_drake.hardware.lcm_bus as lcm_bus
 from mimictouch_drake.hardware.audio_sources import AudioQueue, SoundDeviceAudio
 from mimictouch_drake.hardware.frame_sources import CameraFrames, FrameQueue
 from mimictouch_drake.hardware.panda_command_guard import PandaPositionCommand, UnsafeCommandError
-from mimictouch_drake.hardware.station import InitializeHardwareStation
 from mimictouch_drake.scenario import LoadScenario
-from mimictouch_drake.station import ComputeStartState, MakeStation
+from mimictouch_drake.world import ComputeStartState
+from mimictouch_drake.station import MakeStation
 
 MEMQ = "{hardware: {lcm_url: 'memq://', panda: {clock: simulation}}}"
 
@@ -112,7 +112,7 @@ class Rig:
     def __init__(self, scenario, *, q_command=None):
         self.scenario = scenario
         self.station = _hardware_station(scenario, sensors=False)
-        self.lcm = self.station.lcm
+        self.lcm = self.station.get_lcm()
         self.commands = []
         self.hand_commands = []
         self.lcm.Subscribe("PANDA_COMMAND",
@@ -121,7 +121,7 @@ class Rig:
             lcmt_schunk_wsg_command.decode(data)))
         self.simulator = Simulator(self.station)
         self.context = self.simulator.get_mutable_context()
-        self.q0 = ComputeStartState(scenario).q_arm
+        self.q0 = ComputeStartState(scenario.start, scenario.robot).q_arm
         self.command(self.q0 if q_command is None else q_command)
         self.grip([0.0, 40.0])
 
@@ -203,7 +203,7 @@ def test_missing_driver_fails_at_start_saying_what_to_run():
     station = MakeStation(scenario, hardware=True, sensors=False, lcm=lcm_bus.MakeLcm("memq://"))
     with pytest.raises(RuntimeError, match=r"PANDA_STATUS at url memq://: no driver answered "
                                            r"within 0\.05 s.*Franka driver.*mimictouch sim-driver"):
-        InitializeHardwareStation(Simulator(station), scenario)
+        station.Initialize(Simulator(station))
 
 
 def _q_with(q0, joint, value):

@@ -12,8 +12,8 @@ from pydrake.common.value import Value
 from pydrake.systems.sensors import ImageRgb8U
 
 from mimictouch_drake.data.dataset import Trajectory
-from mimictouch_drake.learning.knn import DemoLibrary
-from mimictouch_drake.systems.knn_policy import KnnPolicy, MakeKnnPolicy
+from mimictouch_drake.policies.knn.library import DemoLibrary
+from mimictouch_drake.policies.knn.system import KnnPolicy, MakeKnnPolicy
 
 
 def _poses(n, rng):

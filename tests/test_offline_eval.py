@@ -10,7 +10,7 @@ import pytest
 from mimictouch_drake.data.dataset import Trajectory, write_dataset
 from mimictouch_drake.eval.offline import ABLATION_WEIGHTS, OfflineNoise, add_noise, offline_mse
 from mimictouch_drake.learning.action_mse import normalized_action_mse
-from mimictouch_drake.learning.knn import DemoLibrary
+from mimictouch_drake.policies.knn.library import DemoLibrary
 
 
 def test_paper_mse_by_hand():

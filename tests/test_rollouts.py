@@ -12,13 +12,13 @@ from pydrake.systems.analysis import Simulator
 
 from mimictouch_drake.actions import DeltaPoseBetween
 from mimictouch_drake.data.dataset import Trajectory, write_dataset
-from mimictouch_drake.eval.rollouts import (Evaluate, FailureReason, PolicySpec, RolloutScenario,
-                                            WilsonInterval)
+from mimictouch_drake.eval.rollouts import Evaluate, FailureReason, RolloutScenario, WilsonInterval
+from mimictouch_drake.policies.factory import PolicySpec
 from mimictouch_drake.eval.shifts import EvaluateShifts
 from mimictouch_drake.scenario import LoadScenario
-from mimictouch_drake.station import StartPose
+from mimictouch_drake.world import StartPose
 from mimictouch_drake.success import InsertionOutcome
-from mimictouch_drake.systems.open_loop_policy import OpenLoopPolicy
+from mimictouch_drake.policies.open_loop import OpenLoopPolicy
 
 
 def _trajectory(poses, rate_hz=15.0) -> Trajectory:
@@ -95,7 +95,7 @@ def test_failure_reasons_name_what_went_wrong():
 
 def test_rollout_seeds_randomize_the_start(scenario_file):
     scenario = LoadScenario(filename=scenario_file, scenario_name="Default")
-    starts = [StartPose(RolloutScenario(scenario, s)).translation() for s in (7, 8, 7)]
+    starts = [StartPose(RolloutScenario(scenario, s).start).translation() for s in (7, 8, 7)]
     np.testing.assert_array_equal(starts[0], starts[2])
     assert np.linalg.norm(starts[0] - starts[1]) > 1e-3
     assert scenario.start.seed == 0  # the caller's scenario is left as it was

@@ -7,8 +7,9 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from mimictouch_drake.actions import ApplyDeltaPose, DeltaPoseBetween
-from mimictouch_drake.scenario import FIXTURES, LoadScenario, Scenario, ScenarioError
-from mimictouch_drake.station import FixturePose, StartPose
+from mimictouch_drake.world import FIXTURES
+from mimictouch_drake.scenario import LoadScenario, Scenario, ScenarioError
+from mimictouch_drake.world import FixturePose, StartPose
 
 SHIFTS = {"Shift": [0.008, 0, 0], "ShiftMinusX": [-0.008, 0, 0], "ShiftPlusY": [0, 0.008, 0],
           "ShiftMinusY": [0, -0.008, 0]}
@@ -50,8 +51,8 @@ def test_yaml_file_names_exactly_the_paper_scenarios(scenario_file):
 
 @pytest.mark.parametrize("name", SHIFTS)
 def test_the_shifts_move_the_hole_8mm_in_the_papers_four_directions(scenario_file, name):
-    X_default = FixturePose(load(scenario_file, "Default"))
-    X_shift = FixturePose(load(scenario_file, name))
+    X_default = FixturePose(load(scenario_file, "Default").fixture)
+    X_shift = FixturePose(load(scenario_file, name).fixture)
     np.testing.assert_allclose(X_shift.translation() - X_default.translation(), SHIFTS[name],
                                atol=1e-12)
     np.testing.assert_array_equal(X_shift.rotation().matrix(), X_default.rotation().matrix())
@@ -59,7 +60,7 @@ def test_the_shifts_move_the_hole_8mm_in_the_papers_four_directions(scenario_fil
 
 @pytest.mark.parametrize("name, degrees", [("Default", 0.0), ("Tilt10", 10.0), ("Tilt20", 20.0)])
 def test_tilted_holes_axis_angle(scenario_file, name, degrees):
-    z_F = FixturePose(load(scenario_file, name)).rotation().matrix()[:, 2]
+    z_F = FixturePose(load(scenario_file, name).fixture).rotation().matrix()[:, 2]
     assert np.degrees(np.arccos(np.clip(z_F[2], -1, 1))) == pytest.approx(degrees, abs=1e-9)
     # Tilted about world y: the hole axis leans in the x-z plane.
     assert z_F[1] == pytest.approx(0.0, abs=1e-12)
@@ -148,12 +149,12 @@ def _start(seed, extra=""):
 
 
 def test_start_pose_same_seed_same_pose():
-    a, b = StartPose(_start(3)), StartPose(_start(3))
+    a, b = StartPose(_start(3).start), StartPose(_start(3).start)
     assert a.IsExactlyEqualTo(b)
 
 
 def test_start_pose_different_seeds_different_poses():
-    poses = [StartPose(_start(seed)) for seed in range(10)]
+    poses = [StartPose(_start(seed).start) for seed in range(10)]
     for i in range(len(poses)):
         for j in range(i + 1, len(poses)):
             assert not poses[i].IsNearlyEqualTo(poses[j], 1e-6), (i, j)
@@ -168,7 +169,7 @@ def test_start_pose_within_configured_ranges():
     drpy_range = np.radians([4, 3, 10])
     dps, drpys = [], []
     for seed in range(60):
-        X = StartPose(_start(seed, extra))
+        X = StartPose(_start(seed, extra).start)
         dp = X.translation() - p_nominal
         drpy = _wrap(RollPitchYaw(X.rotation()).vector() - rpy_nominal)
         assert np.all(np.abs(dp) <= dp_range + 1e-12), seed
@@ -185,7 +186,7 @@ def test_start_pose_within_configured_ranges():
 def test_start_pose_without_randomization_is_nominal():
     scenario = LoadScenario(scenario_text=(
         "start: {seed: 9, translation_range: [0, 0, 0], rpy_range_deg: [0, 0, 0]}"))
-    X = StartPose(scenario)
+    X = StartPose(scenario.start)
     np.testing.assert_allclose(X.translation(), [0.50, 0.0, 0.22], atol=1e-12)
     # rpy (180, 0, 0): E's z axis points straight down.
     np.testing.assert_allclose(X.rotation().matrix()[:, 2], [0, 0, -1], atol=1e-12)

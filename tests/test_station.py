@@ -14,9 +14,11 @@ from pydrake.systems.framework import LeafSystem, PortDataType
 
 from mimictouch_drake.controller import MakeController
 from mimictouch_drake.panda import PegBottomOffset
-from mimictouch_drake.scenario import FIXTURES, LoadScenario
+from mimictouch_drake.world import FIXTURES
+from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.simulation import InsertionEpisode, MakeInsertionDiagram
-from mimictouch_drake.station import FixturePose, MakeStation, StartPose
+from mimictouch_drake.world import FixturePose, StartPose
+from mimictouch_drake.station import MakeStation
 from mimictouch_drake.success import EvaluateInsertion
 
 SCENARIO_NAMES = ["Default", "Shift", "Tilt10", "Tilt20", "TwoStage", "Rigid", "Soft", "Assembly"]
@@ -182,7 +184,7 @@ def test_station_starts_at_the_start_pose_and_holds_it():
     station = MakeStation(scenario)
     simulator = Simulator(station)
     context = simulator.get_mutable_context()
-    X_start = StartPose(scenario)
+    X_start = StartPose(scenario.start)
     X0 = station.GetOutputPort("ee.X_WE").Eval(context)
     assert np.linalg.norm(X0.translation() - X_start.translation()) < 1e-4
     assert _rotation_angle(X0.rotation().matrix().T @ X_start.rotation().matrix()) < 1e-3
@@ -214,7 +216,7 @@ def test_peg_fixture_contact_is_hydroelastic(scenario_file, name):
     """Lower the peg onto the fixture's top 35 mm beside the hole (on the block, the box wall or
     the plate) and look at the contact results."""
     base = LoadScenario(filename=scenario_file, scenario_name=name)
-    X_WF = FixturePose(base)
+    X_WF = FixturePose(base.fixture)
     # 35 mm along the hole frame's y axis (world y for these fixtures: tilts are about y).
     p_W = X_WF @ np.array([0.0, 0.035, 0.0])
     start = p_W + [0.0, 0.0, PegBottomOffset(base.peg) + 0.003]
@@ -383,7 +385,7 @@ def _peg_bottom_in_hole(episode, scenario):
     """Depth below the rim and distance from the axis of the peg's bottom, from the plant."""
     context = episode.plant.GetMyContextFromRoot(episode.context)
     p_WB = episode.plant.GetFrameByName("peg_bottom").CalcPoseInWorld(context).translation()
-    p_FB = FixturePose(scenario).inverse() @ p_WB
+    p_FB = FixturePose(scenario.fixture).inverse() @ p_WB
     return -p_FB[2], np.linalg.norm(p_FB[:2])
 
 

@@ -29,8 +29,8 @@ from mimictouch_drake import MODELS_DIR
 from mimictouch_drake.panda import HAND_URDF, X_EP, X_HE, GraspFingerPosition
 from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.systems.gripper_driver import GripperDriver
-from mimictouch_drake.systems.tactile_sensor import TactileSensor, TactileSensorConfig
-from mimictouch_drake.tactile_rendering import NoiseBank
+from mimictouch_drake.sensors.tactile.sensor import TactileSensor, TactileSensorConfig
+from mimictouch_drake.sensors.tactile.rendering import NoiseBank
 
 PEG_SDF = MODELS_DIR / "pegs" / "peg.sdf"
 PAD_BODY = "panda_leftfinger"

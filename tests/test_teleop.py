@@ -38,7 +38,7 @@ def test_hand_guiding_feels_the_rim_and_the_spacemouse_does_not(scenario_file):
     the peg lands on the rim: the hand-guided operator feels it and searches; the mouse pushes."""
     from mimictouch_drake.panda import PegBottomOffset
     from mimictouch_drake.simulation import InsertionEpisode
-    from mimictouch_drake.systems.teleop_operator import HAND_GUIDED, SPACEMOUSE, TeleopOperator
+    from mimictouch_drake.demos.teleop_operator import HAND_GUIDED, SPACEMOUSE, TeleopOperator
 
     phases = {}
     for name, preset in (("hand", HAND_GUIDED), ("mouse", SPACEMOUSE)):
@@ -80,7 +80,7 @@ def test_throughput_ranks_as_in_the_papers_table_1(scenario_file):
     """Human > hand-guided > SpaceMouse, in usable trajectories per hour and in usable share
     (the paper: 104 > 44 > 19 per hour, 83% > 59% > 38%), on the same seeds."""
     from mimictouch_drake.demos.collect import PAPER_MIX, Collect
-    from mimictouch_drake.demos.human_config import HumanDemoConfig
+    from mimictouch_drake.demos.human.config import HumanDemoConfig
 
     scenario = LoadScenario(filename=scenario_file, scenario_name="Default")
     reports = {source: Collect(source, scenario, scenario_name="Default", n=4, seed=0,

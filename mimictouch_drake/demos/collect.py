@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 from tqdm import tqdm
 
 from mimictouch_drake.data.dataset import append_trajectories
-from mimictouch_drake.demos.human import HumanDemoConfig, collect_human_demo, process_human_demo
+from mimictouch_drake.demos.human.recording import (HumanDemoConfig, collect_human_demo,
+                                                    process_human_demo)
 from mimictouch_drake.demos.teleop import OPERATORS, CollectTeleopDemo, DemoResult
 from mimictouch_drake.scenario import Scenario
 

@@ -15,7 +15,8 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 from mimictouch_drake.eval.offline import ABLATION_WEIGHTS
-from mimictouch_drake.eval.rollouts import Evaluate, PolicySpec
+from mimictouch_drake.eval.rollouts import Evaluate
+from mimictouch_drake.policies.factory import PolicySpec
 from mimictouch_drake.files import WriteAtomically
 from mimictouch_drake.scenario import Scenario
 
@@ -63,8 +64,8 @@ def RunAblation(scenario: Scenario, *, scenario_name: str, library: str, encoder
     setting's rollout outcomes (`rollouts_<setting>.csv`) into `out_dir`."""
     from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.eval.offline import offline_mse
-    from mimictouch_drake.eval.rollouts import LoadEncoders
-    from mimictouch_drake.learning.knn import DemoLibrary
+    from mimictouch_drake.policies.factory import LoadEncoders
+    from mimictouch_drake.policies.knn.library import DemoLibrary
 
     unknown = [s for s in settings if s not in ABLATION_WEIGHTS]
     if unknown or not settings:

@@ -83,8 +83,8 @@ def _encoders(out: Path, size: PipelineSize, seed: int) -> str:
 
 def _library(out: Path, encoders_dir: str, result):
     from mimictouch_drake.data.dataset import read_successful
-    from mimictouch_drake.eval.rollouts import LoadEncoders
-    from mimictouch_drake.learning.knn import DemoLibrary
+    from mimictouch_drake.policies.factory import LoadEncoders
+    from mimictouch_drake.policies.knn.library import DemoLibrary
 
     path = out / "library.npz"
     encoders = LoadEncoders(encoders_dir)
@@ -99,7 +99,7 @@ def _library(out: Path, encoders_dir: str, result):
 
 def _picture(scenario, spec, seed: int, out: Path) -> str:
     """The diagram's SVG, or its Graphviz text when the `dot` program is missing."""
-    from mimictouch_drake.cli_rollouts import WriteRolloutDiagram
+    from mimictouch_drake.eval.rollouts import WriteRolloutDiagram
 
     try:
         WriteRolloutDiagram(scenario, spec, seed, out / "diagram.svg")
@@ -129,7 +129,8 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out, quick: bool = Fa
                 seed: int = 0, processes: int | None = None) -> PipelineResult:
     from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.eval.offline import offline_mse
-    from mimictouch_drake.eval.rollouts import Evaluate, PolicySpec
+    from mimictouch_drake.eval.rollouts import Evaluate
+    from mimictouch_drake.policies.factory import PolicySpec
 
     size = QUICK if quick else FULL
     out = Path(out)

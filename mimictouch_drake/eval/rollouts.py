@@ -26,9 +26,10 @@ from pathlib import Path
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from mimictouch_drake.files import WriteAtomically
-from mimictouch_drake.scenario import FIXTURES, Scenario
+from mimictouch_drake.world import FIXTURES
+from mimictouch_drake.policies.factory import MakePolicy, PolicySpec
+from mimictouch_drake.scenario import Scenario
 
-POLICIES = ("knn", "openloop", "scripted")
 Z_95 = 1.959963984540054  # the standard normal's 97.5% quantile
 
 
@@ -44,42 +45,6 @@ def WilsonInterval(successes: int, n: int, z: float = Z_95) -> tuple[float, floa
     low = 0.0 if successes == 0 else max(0.0, centre - half)
     high = 1.0 if successes == n else min(1.0, centre + half)
     return low, high
-
-
-@dataclass(frozen=True)
-class PolicySpec:
-    """What a worker needs to build one rollout's policy; plain strings, so it pickles.
-
-    kind "knn": `library` (a DemoLibrary file) and `encoders` (a checkpoint directory, or
-    "random-<profile>-<seed>" for randomly initialized encoders) and optionally `weights`
-    ((w_T, w_A, w_pose), replacing the library's own: the modality ablation); "openloop":
-    `demo` (a dataset file) and `demo_index` (which trajectory's actions to replay);
-    "scripted": the scripted insertion, which believes the hole is where the scenario's script
-    says.
-    """
-
-    kind: str
-    library: str | None = None
-    encoders: str | None = None
-    demo: str | None = None
-    demo_index: int = 0
-    weights: tuple[float, float, float] | None = None
-
-    def validate(self) -> None:
-        if self.kind not in POLICIES:
-            raise ValueError(f"policy: expected one of {list(POLICIES)}, got '{self.kind}'")
-        if self.kind == "knn" and not (self.library and self.encoders):
-            raise ValueError("policy knn: needs a library file (--library) and the encoders it "
-                             "was built with (--encoders)")
-        if self.kind == "openloop":
-            if not self.demo:
-                raise ValueError("policy openloop: needs a demonstration dataset (--demo)")
-            if self.demo_index < 0:
-                raise ValueError(f"policy openloop: demo_index must be >= 0, got {self.demo_index}")
-        if self.kind == "knn" and not Path(self.library).is_file():
-            raise ValueError(f"policy knn: library file {self.library} does not exist")
-        if self.kind == "openloop" and not Path(self.demo).is_file():
-            raise ValueError(f"policy openloop: demonstration file {self.demo} does not exist")
 
 
 @dataclass
@@ -112,59 +77,21 @@ def FailureReason(outcome, *, hole_radius: float, success_depth: float, max_acti
     return "failure"
 
 
-# Per process: what the policies' files hold, loaded once (keyed by path and modification time).
-_loaded: dict = {}
-
-
-def LoadEncoders(encoders: str):
-    """Encoders from a checkpoint directory, or random ones for "random-<profile>-<seed>"."""
-    from mimictouch_drake.learning.encoders import Encoders
-
-    if encoders.startswith("random-") and not Path(encoders).exists():
-        parts = encoders.split("-")
-        if len(parts) != 3 or not parts[2].isdigit():
-            raise ValueError(f"encoders '{encoders}': expected a checkpoint directory or "
-                             "random-<profile>-<seed>")
-        return Encoders.random(profile=parts[1], seed=int(parts[2]))
-    return Encoders.load(encoders)
-
-
-def MakePolicy(spec: PolicySpec, scenario: Scenario):
-    """A new policy system for one rollout (None: the controller's scripted insertion)."""
-    if spec.kind == "scripted":
-        return None
-    if spec.kind == "openloop":
-        from mimictouch_drake.systems.open_loop_policy import OpenLoopPolicy
-
-        key = ("openloop", spec.demo, os.path.getmtime(spec.demo), spec.demo_index)
-        if key not in _loaded:
-            from mimictouch_drake.data.dataset import read_dataset
-
-            trajectories = read_dataset(spec.demo, load_raw=False)
-            if spec.demo_index >= len(trajectories):
-                raise ValueError(f"{spec.demo}: holds {len(trajectories)} trajectories; there is "
-                                 f"no demo_index {spec.demo_index}")
-            _loaded[key] = trajectories[spec.demo_index]
-        return OpenLoopPolicy.FromTrajectory(_loaded[key], rate=scenario.controller.policy_rate)
-    from mimictouch_drake.learning.knn import DemoLibrary
-    from mimictouch_drake.systems.knn_policy import MakeKnnPolicy
-
-    key = ("knn", spec.library, os.path.getmtime(spec.library), spec.encoders)
-    if key not in _loaded:
-        encoders = LoadEncoders(spec.encoders)
-        _loaded[key] = (DemoLibrary.load(spec.library, encoders=encoders), encoders)
-    library, encoders = _loaded[key]
-    if spec.weights is not None:
-        library = library.with_weights(spec.weights)
-    return MakeKnnPolicy(library, encoders)
-
-
 def RolloutScenario(scenario: Scenario, seed: int) -> Scenario:
     """The scenario of one rollout: its start pose randomized with `seed`."""
     s = copy.deepcopy(scenario)
     s.start.seed = int(seed)
     s.validate()
     return s
+
+
+def WriteRolloutDiagram(scenario: Scenario, spec: PolicySpec, seed: int, path: str | Path) -> None:
+    """The Graphviz picture of the diagram of rollout `seed` (station + controller + policy)."""
+    from mimictouch_drake.graphviz import WriteDiagramPicture
+    from mimictouch_drake.simulation import MakeInsertionDiagram
+
+    s = RolloutScenario(scenario, seed)
+    WriteDiagramPicture(MakeInsertionDiagram(s, policy=MakePolicy(spec, s)), path)
 
 
 def RunRollout(scenario: Scenario, spec: PolicySpec, seed: int, *, meshcat=None) -> RolloutOutcome:

@@ -9,8 +9,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from mimictouch_drake import INSERTION_SCENARIOS
-from mimictouch_drake.eval.rollouts import Evaluate, Evaluation, PolicySpec
-from mimictouch_drake.scenario import SHIFT_SCENARIOS, LoadScenario
+from mimictouch_drake.eval.rollouts import Evaluate, Evaluation
+from mimictouch_drake.policies.factory import PolicySpec
+from mimictouch_drake.world import SHIFT_SCENARIOS
+from mimictouch_drake.scenario import LoadScenario
 
 if TYPE_CHECKING:
     from mimictouch_drake.learning.encoders import Encoders
@@ -37,7 +39,7 @@ def HumanDemoLibrary(folder, demos: int, *, scenario_file=INSERTION_SCENARIOS,
     from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.demos.collect import Collect
     from mimictouch_drake.learning.encoders import Encoders
-    from mimictouch_drake.learning.knn import DemoLibrary
+    from mimictouch_drake.policies.knn.library import DemoLibrary
 
     folder = Path(folder)
     nominal = LoadScenario(filename=scenario_file, scenario_name="Default")

@@ -13,10 +13,24 @@ import math
 import threading
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 from scipy import signal
 from scipy.io import wavfile
+
+from mimictouch_drake.hardware.config import MicrophoneSourceConfig
+
+
+class AudioSource(Protocol):
+    """What the microphone system reads samples from."""
+
+    sample_rate: float
+
+    def read(self, n: int) -> np.ndarray: ...
+
+    def close(self) -> None: ...
+
 
 SOUNDDEVICE_HELP = ("pip install sounddevice (or pip install 'mimictouch_drake[audio]'); it "
                     "also needs the PortAudio library (Debian/Ubuntu: apt-get install libportaudio2)")
@@ -153,7 +167,7 @@ class AudioQueue:
         pass
 
 
-def OpenAudioSource(config):
+def OpenAudioSource(config: MicrophoneSourceConfig) -> AudioSource:
     """The audio source a MicrophoneSourceConfig names."""
     if config.source == "device":
         return SoundDeviceAudio(config.device, sample_rate=config.device_sample_rate,

@@ -11,8 +11,21 @@ import collections
 import threading
 import time
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
+
+from mimictouch_drake.hardware.config import GelSightCameraConfig
+
+
+
+class FrameSource(Protocol):
+    """What the GelSight camera system reads frames from."""
+
+    def read(self, timeout: float = 0.0) -> np.ndarray | None: ...
+
+    def close(self) -> None: ...
+
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
@@ -164,7 +177,7 @@ class FrameQueue:
         pass
 
 
-def OpenFrameSource(config):
+def OpenFrameSource(config: GelSightCameraConfig) -> FrameSource:
     """The frame source a GelSightCameraConfig names."""
     if config.source == "device":
         return CameraFrames(config.device)

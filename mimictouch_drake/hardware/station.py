@@ -1,4 +1,4 @@
-"""MakeHardwareStation: the real Panda, hand, GelSight Mini and contact microphone as one Diagram.
+"""HardwareStation: the real Panda, hand, GelSight Mini and contact microphone as one Diagram.
 
 The same exported ports, types and sizes as the simulated station (`mimictouch_drake.station`),
 so the controller diagram is connected unchanged:
@@ -14,8 +14,9 @@ so the controller diagram is connected unchanged:
 An LcmInterfaceSystem in the diagram pumps the LCM subscriptions while it simulates. The status
 subscribers wait up to `hardware.panda.status_wait_timeout` at initialization for the driver's
 first status, so the controller starts from the measured configuration; initialize with
-`InitializeHardwareStation(simulator, scenario)` to get an error that says what to start when
-no driver answers.
+`station.Initialize(simulator)` to get an error that says what to start when no driver answers.
+
+`mimictouch_drake.station.MakeStation(scenario, hardware=True)` builds it from a scenario.
 """
 
 from __future__ import annotations
@@ -27,37 +28,95 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
 from pydrake.systems.primitives import MatrixGain, Multiplexer
 
-from mimictouch_drake.hardware.audio_sources import OpenAudioSource
-from mimictouch_drake.hardware.frame_sources import OpenFrameSource
+from pydrake.lcm import DrakeLcmInterface
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.analysis import Simulator
+
+from mimictouch_drake.hardware.audio_sources import AudioSource, OpenAudioSource
+from mimictouch_drake.hardware.config import HardwareConfig
+from mimictouch_drake.hardware.frame_sources import FrameSource, OpenFrameSource
 from mimictouch_drake.hardware.gelsight_camera import GelSightCamera
 from mimictouch_drake.hardware.lcm_bus import MakeLcm
 from mimictouch_drake.hardware.microphone_source import MicrophoneSource
 from mimictouch_drake.hardware.panda_command_guard import PandaCommandGuard
 from mimictouch_drake.hardware.panda_hand_command import PandaHandCommandSender
-from mimictouch_drake.panda import EE_FRAME, MakeArmControlPlant
-from mimictouch_drake.scenario import Scenario
+from mimictouch_drake.panda import EE_FRAME, MakeArmControlPlant, RobotConfig
+from mimictouch_drake.sensors.microphone.config import ContactMicrophoneConfig
+from mimictouch_drake.sensors.tactile.sensor import TactileSensorConfig
 from mimictouch_drake.systems.forward_kinematics_pose import ForwardKinematicsPose
 
 # The hand's [width, width rate] as the two finger joints' [q1, q2, v1, v2] (each half).
 WIDTH_TO_FINGERS = 0.5 * np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 1.0]])
 
 
-def MakeHardwareStation(scenario: Scenario, *, lcm=None, frame_source=None, audio_source=None,
-                        sensors: bool = True, sensor_offset: float = 0.0) -> Diagram:
-    """Builds the hardware station for `scenario.hardware` (see the module docstring).
+class HardwareStation(Diagram):
+    """The hardware station (see the module docstring for its ports and what is inside).
 
-    `lcm` is the DrakeLcm to use (default: one on `hardware.lcm_url`); `frame_source` and
-    `audio_source` replace the devices `hardware.gelsight` and `hardware.microphone` name (any
-    object with the sources' `read` interface: the bench's queues, replays). `sensor_offset`
-    shifts the camera's and microphone's periodic reads (the bench uses one plant step).
-    The diagram keeps the LCM and the sources alive (`station.lcm`, `station.sources`).
+    Args:
+      hardware: the scenario's `hardware` section (LCM URL, channels, clock, limits, devices).
+      robot: the robot section (the arm model for forward kinematics, the command period).
+      tactile: the tactile section (image size and rate the camera's frames are brought to).
+      microphone: the microphone section (sample rate, window, update rate).
+      sensors: False leaves out the camera and the microphone (and their ports).
+      lcm: the LCM to use (default: one on `hardware.lcm_url`).
+      frame_source, audio_source: replace the devices `hardware.gelsight` and
+        `hardware.microphone` name (any object with the sources' `read` interface: the bench's
+        queues, replays).
+      sensor_offset: shifts the camera's and microphone's periodic reads, s (the bench uses one
+        plant step).
     """
-    scenario.validate()
-    hw, panda = scenario.hardware, scenario.hardware.panda
+
+    def __init__(self, *, hardware: HardwareConfig, robot: RobotConfig,
+                 tactile: TactileSensorConfig, microphone: ContactMicrophoneConfig,
+                 sensors: bool = True, lcm: DrakeLcmInterface | None = None,
+                 frame_source: FrameSource | None = None, audio_source: AudioSource | None = None,
+                 sensor_offset: float = 0.0):
+        super().__init__()
+        hardware.validate()
+        self._hardware = hardware
+        builder = DiagramBuilder()
+        self._lcm, self._sources, self._control_plant = _AddHardwareSystems(
+            builder, hardware, robot, tactile, microphone, sensors, lcm, frame_source,
+            audio_source, sensor_offset)
+        builder.BuildInto(self)
+        self.set_name("station")
+
+    def get_lcm(self) -> DrakeLcmInterface:
+        """The LCM the station publishes and subscribes on."""
+        return self._lcm
+
+    def get_sources(self) -> list:
+        """The frame and audio sources the sensors read ([] without sensors)."""
+        return self._sources
+
+    def get_control_plant(self) -> MultibodyPlant:
+        """The arm-only plant the station's forward kinematics and command guard use."""
+        return self._control_plant
+
+    def Initialize(self, simulator: Simulator) -> None:
+        """`simulator.Initialize()`, with a missing driver reported as what to start."""
+        try:
+            simulator.Initialize()
+        except RuntimeError as e:
+            if "Timed out without receiving any message" not in str(e):
+                raise
+            hw, panda = self._hardware, self._hardware.panda
+            raise RuntimeError(
+                f"{e}: no driver answered within {panda.status_wait_timeout} s "
+                "(hardware.panda.status_wait_timeout). Start Drake's Franka driver "
+                f"(franka_driver_v4 --control_mode=position --lcm_url={hw.lcm_url}) and hand "
+                f"driver, or the bench (mimictouch sim-driver --lcm_url {hw.lcm_url}); check "
+                f"that both ends use the same LCM URL and channels ({panda.status_channel}, "
+                f"{panda.command_channel}) and that multicast reaches this machine") from None
+
+
+def _AddHardwareSystems(builder, hw, robot, tactile, microphone, sensors, lcm, frame_source,
+                        audio_source, sensor_offset):
+    """Adds the station's systems and exports its ports; returns (lcm, sources, control plant)."""
+    panda = hw.panda
     lcm = lcm if lcm is not None else MakeLcm(hw.lcm_url)
-    builder = DiagramBuilder()
     builder.AddNamedSystem("lcm_interface", LcmInterfaceSystem(lcm))
-    control_plant = MakeArmControlPlant(model=scenario.robot.model)
+    control_plant = MakeArmControlPlant(model=robot.model)
     wait = panda.status_wait_timeout
 
     # The arm: status in through Drake's receiver, commands out through the guard.
@@ -71,7 +130,7 @@ def MakeHardwareStation(scenario: Scenario, *, lcm=None, frame_source=None, audi
         channel=panda.status_channel, lcm_type=lcmt_panda_status, lcm=lcm,
         wait_for_message_on_initialization_timeout=wait))
     guard = builder.AddNamedSystem("panda_command_guard", PandaCommandGuard(
-        lcm=lcm, channel=panda.command_channel, period=scenario.robot.command_period,
+        lcm=lcm, channel=panda.command_channel, period=robot.command_period,
         clock=panda.clock, control_plant=control_plant, position_lower=panda.position_lower,
         position_upper=panda.position_upper, velocity_limit=panda.velocity_limit,
         workspace_lower=panda.workspace_lower, workspace_upper=panda.workspace_upper,
@@ -110,7 +169,7 @@ def MakeHardwareStation(scenario: Scenario, *, lcm=None, frame_source=None, audi
         frames = frame_source if frame_source is not None else OpenFrameSource(hw.gelsight)
         audio = audio_source if audio_source is not None else OpenAudioSource(hw.microphone)
         sources = [frames, audio]
-        t, g, m = scenario.tactile, hw.gelsight, scenario.microphone
+        t, g, m = tactile, hw.gelsight, microphone
         camera = builder.AddNamedSystem("gelsight_camera", GelSightCamera(
             frames=frames, width=t.width, height=t.height, rate=t.rate, crop=g.crop,
             background_frames=g.background_frames, frame_timeout=g.frame_timeout,
@@ -122,26 +181,4 @@ def MakeHardwareStation(scenario: Scenario, *, lcm=None, frame_source=None, audi
         builder.ExportOutput(microphone.GetOutputPort("audio_window"), "audio.window")
         builder.ExportOutput(microphone.GetOutputPort("audio_chunk"), "audio.chunk")
 
-    diagram = builder.Build()
-    diagram.set_name("station")
-    diagram.lcm = lcm
-    diagram.sources = sources
-    diagram.control_plant = control_plant
-    return diagram
-
-
-def InitializeHardwareStation(simulator, scenario: Scenario) -> None:
-    """`simulator.Initialize()`, with a missing driver reported as what to start."""
-    try:
-        simulator.Initialize()
-    except RuntimeError as e:
-        if "Timed out without receiving any message" not in str(e):
-            raise
-        hw, panda = scenario.hardware, scenario.hardware.panda
-        raise RuntimeError(
-            f"{e}: no driver answered within {panda.status_wait_timeout} s "
-            "(hardware.panda.status_wait_timeout). Start Drake's Franka driver "
-            f"(franka_driver_v4 --control_mode=position --lcm_url={hw.lcm_url}) and hand driver, "
-            f"or the bench (mimictouch sim-driver --lcm_url {hw.lcm_url}); check that both ends "
-            f"use the same LCM URL and channels ({panda.status_channel}, "
-            f"{panda.command_channel}) and that multicast reaches this machine") from None
+    return lcm, sources, control_plant

@@ -2,23 +2,14 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from mimictouch_drake.audio_synthesis import (friction_filter, friction_noise, impulse_train,
-                                              interpolated_envelope, resonator_coefficients,
-                                              ring_modes)
-from mimictouch_drake.systems.fixture_contact_sampler import UnpackContactSamples
-
-
-def _whole(value: float, name: str, what: str) -> int:
-    n = round(value)
-    if n < 1 or abs(value - n) > 1e-6 * max(1.0, abs(value)):
-        raise ValueError(f"ContactSoundSynthesizer: {name} must give a whole number of samples "
-                         f"({what}), got {value} samples")
-    return int(n)
+from mimictouch_drake.sensors.microphone.synthesis import (friction_filter, friction_noise,
+                                                           impulse_train, interpolated_envelope,
+                                                           resonator_coefficients, ring_modes)
+from mimictouch_drake.sensors.microphone.config import ContactMicrophoneConfig
+from mimictouch_drake.sensors.microphone.fixture_contact_sampler import UnpackContactSamples
 
 
 class ContactSoundSynthesizer(LeafSystem):
@@ -55,81 +46,35 @@ class ContactSoundSynthesizer(LeafSystem):
     `period / contact_sample_period`).
     """
 
-    def __init__(self, *, sample_capacity: int, sample_rate: float = 44100.0,
-                 window_duration: float = 0.5, update_rate: float = 15.0, seed: int = 0,
-                 mode_frequencies=(1200.0, 2700.0, 4900.0, 7300.0),
-                 mode_decay_times=(0.040, 0.030, 0.020, 0.012),
-                 mode_amplitudes=(1.0, 0.6, 0.4, 0.25),
-                 impact_gain: float = 0.005, impact_threshold: float = 0.05,
-                 friction_gain: float = 0.05, friction_band=(1000.0, 8000.0),
-                 noise_floor: float = 1e-4):
+    def __init__(self, *, sample_capacity: int,
+                 config: ContactMicrophoneConfig | None = None):
         """
         Args:
           sample_capacity: the capacity of the connected sampler's ring buffer.
-          sample_rate: audio sample rate, Hz.
-          window_duration: length of `audio_window`, s (a whole number of samples, >= one chunk).
-          update_rate: rate of new chunks, Hz (sample_rate / update_rate a whole number).
-          seed: noise seed (>= 0).
-          mode_frequencies: fixture mode frequencies, Hz (each below sample_rate / 2).
-          mode_decay_times: 1/e decay time of each mode's ringing, s.
-          mode_amplitudes: peak ring amplitude of each mode per unit impulse.
-          impact_gain: impulse height per N of normal-force rise (full scale / N).
-          impact_threshold: normal-force rises between samples below this are not impacts, N.
-          friction_gain: friction-noise RMS per N m/s of friction drive (full scale s / (N m)).
-          friction_band: pass band of the friction noise, Hz (low, high).
-          noise_floor: RMS of the Gaussian noise floor, full scale.
+          config: the microphone's settings (rates, window, seed, modes, gains, noise floor);
+            its `contact_sample_period` and `attenuation_length` are the sampler's.
         """
         super().__init__()
-        for name, value in (("sample_rate", sample_rate), ("update_rate", update_rate),
-                            ("window_duration", window_duration)):
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"ContactSoundSynthesizer: {name} must be finite and > 0, got "
-                                 f"{value}")
-        for name, value in (("impact_gain", impact_gain), ("impact_threshold", impact_threshold),
-                            ("friction_gain", friction_gain), ("noise_floor", noise_floor)):
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"ContactSoundSynthesizer: {name} must be finite and >= 0, got "
-                                 f"{value}")
-        if int(seed) != seed or seed < 0:
-            raise ValueError(f"ContactSoundSynthesizer: seed must be an integer >= 0, got {seed}")
+        config = config if config is not None else ContactMicrophoneConfig()
+        config.validate()
         if int(sample_capacity) != sample_capacity or sample_capacity < 1:
             raise ValueError(f"ContactSoundSynthesizer: sample_capacity must be an integer >= 1, "
                              f"got {sample_capacity}")
-        chunk = _whole(sample_rate / update_rate, "sample_rate / update_rate", "samples per chunk")
-        window = _whole(window_duration * sample_rate, "window_duration * sample_rate",
-                        "samples per window")
-        if window < chunk:
-            raise ValueError(f"ContactSoundSynthesizer: window_duration ({window_duration} s, "
-                             f"{window} samples) must be at least one chunk ({chunk} samples)")
-        freqs = np.asarray(mode_frequencies, dtype=float)
-        decays = np.asarray(mode_decay_times, dtype=float)
-        amps = np.asarray(mode_amplitudes, dtype=float)
-        if freqs.ndim != 1 or not freqs.size or decays.shape != freqs.shape \
-                or amps.shape != freqs.shape:
-            raise ValueError("ContactSoundSynthesizer: mode_frequencies, mode_decay_times and "
-                             "mode_amplitudes must be non-empty lists of the same length")
-        if np.any(~(freqs > 0)) or np.any(freqs >= sample_rate / 2):
-            raise ValueError(f"ContactSoundSynthesizer: mode_frequencies must be in (0, "
-                             f"{sample_rate / 2}) Hz, got {freqs}")
-        if np.any(~(decays > 0)) or np.any(~np.isfinite(decays)):
-            raise ValueError(f"ContactSoundSynthesizer: mode_decay_times must be > 0 s, got "
-                             f"{decays}")
-        if np.any(~np.isfinite(amps)):
-            raise ValueError(f"ContactSoundSynthesizer: mode_amplitudes must be finite, got {amps}")
-        low, high = (float(x) for x in friction_band)
-        if not 0 < low < high < sample_rate / 2:
-            raise ValueError(f"ContactSoundSynthesizer: friction_band must satisfy 0 < low < high "
-                             f"< {sample_rate / 2} Hz, got {friction_band}")
+        freqs = np.asarray(config.mode_frequencies, dtype=float)
+        decays = np.asarray(config.mode_decay_times, dtype=float)
+        amps = np.asarray(config.mode_amplitudes, dtype=float)
+        low, high = (float(x) for x in config.friction_band)
+        chunk, window = config.chunk_size, config.window_size
 
         # Constant configuration (never changes during a simulation).
-        self._fs = float(sample_rate)
+        self._fs = float(config.sample_rate)
         self._chunk_size = chunk
         self._window_size = window
-        self.period = 1.0 / update_rate
-        self._seed = int(seed)
-        self._impact = (float(impact_gain), float(impact_threshold))
-        self._friction_gain = float(friction_gain)
-        self._noise_floor = float(noise_floor)
+        self.period = 1.0 / config.update_rate
+        self._seed = int(config.seed)
+        self._impact = (float(config.impact_gain), float(config.impact_threshold))
+        self._friction_gain = float(config.friction_gain)
+        self._noise_floor = float(config.noise_floor)
         coefficients = [resonator_coefficients(f, d, a, self._fs)
                         for f, d, a in zip(freqs, decays, amps)]
         self._mode_b = np.array([b for b, _ in coefficients])

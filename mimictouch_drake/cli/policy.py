@@ -1,14 +1,11 @@
 """`mimictouch build-library` and `mimictouch offline-eval`: the kNN demonstration library
-(mimictouch_drake/learning/knn.py) and its offline MSE on noisy test sets (eval/offline.py)."""
+(policies/knn/) and its offline MSE on noisy test sets (eval/offline.py)."""
 
 from __future__ import annotations
 
 import argparse
-import json
 
-ENCODERS_HELP = ("the encoder checkpoint directory (mimictouch train-encoders), or "
-                 "random-<profile>-<seed> (e.g. random-cpu-0) for randomly initialized encoders, "
-                 "for quick runs")
+from mimictouch_drake.cli.common import ENCODERS_HELP, add_json_argument, print_json
 
 
 def _numbers(kind, text: str, what: str) -> list:
@@ -33,18 +30,13 @@ def _weights(text: str) -> list[float]:
     return values
 
 
-def _encoders(spec: str):
-    from mimictouch_drake.eval.rollouts import LoadEncoders
-
-    return LoadEncoders(spec)
-
-
 def _build_library(args) -> int:
     from mimictouch_drake.data.dataset import read_successful
-    from mimictouch_drake.learning.knn import DemoLibrary
+    from mimictouch_drake.policies.factory import LoadEncoders
+    from mimictouch_drake.policies.knn.library import DemoLibrary
 
     ids, trajectories, total = read_successful(args.dataset)
-    encoders = _encoders(args.encoders)
+    encoders = LoadEncoders(args.encoders)
     library = DemoLibrary.build(trajectories, encoders, k=args.k, weights=args.weights,
                                 trajectory_ids=ids, progress=True, search=args.search)
     library.save(args.out)
@@ -57,15 +49,15 @@ def _build_library(args) -> int:
           f"(of {total}) in {args.dataset}; k = {library.k}"
           + (f" by leave-one-trajectory-out MSE ({mse})" if mse else "")
           + f"; written to {args.out}")
-    if args.json:
-        print(json.dumps(report))
+    print_json(args, report)
     return 0
 
 
 def _offline_eval(args) -> int:
     from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.eval.offline import ABLATION_WEIGHTS, OfflineNoise, offline_mse
-    from mimictouch_drake.learning.knn import DemoLibrary
+    from mimictouch_drake.policies.factory import LoadEncoders
+    from mimictouch_drake.policies.knn.library import DemoLibrary
 
     library = DemoLibrary.load(args.library)
     spec = args.encoders
@@ -74,7 +66,7 @@ def _offline_eval(args) -> int:
             raise ValueError(f"{args.library} was built with the encoders {library.encoders_identity!r}; "
                              "give their checkpoint directory with --encoders")
         spec = library.encoders_identity
-    encoders = _encoders(spec)
+    encoders = LoadEncoders(spec)
     _, trajectories, total = read_successful(args.test)
     weights = {"library": library.weights}
     if args.ablation:
@@ -91,13 +83,12 @@ def _offline_eval(args) -> int:
     if args.ablation:
         report["ablation"] = {name: mse[name] for name in ABLATION_WEIGHTS}
         print("ablation: " + ", ".join(f"{name} {v:.3f}" for name, v in report["ablation"].items()))
-    if args.json:
-        print(json.dumps(report))
+    print_json(args, report)
     return 0
 
 
-def add_commands(commands, add_scenario_arguments, load_scenario) -> None:
-    from mimictouch_drake.learning.knn import DEFAULT_K_CHOICES, SEARCH_METHODS
+def add_commands(commands: argparse._SubParsersAction) -> None:
+    from mimictouch_drake.policies.knn.library import DEFAULT_K_CHOICES, SEARCH_METHODS
 
     lib = commands.add_parser(
         "build-library", help="the kNN demonstration library from a dataset's successful "
@@ -114,7 +105,7 @@ def add_commands(commands, add_scenario_arguments, load_scenario) -> None:
     lib.add_argument("--search", choices=SEARCH_METHODS, default="auto",
                      help="nearest-neighbour search (both exact; default auto: numpy up to 256 "
                           "keys, faiss above)")
-    lib.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    add_json_argument(lib)
     lib.set_defaults(run=_build_library)
 
     off = commands.add_parser(
@@ -133,5 +124,5 @@ def add_commands(commands, add_scenario_arguments, load_scenario) -> None:
                      help="Gaussian sigma on audio scaled to [0, 1] (default 0.4)")
     off.add_argument("--ablation", action="store_true",
                      help="also score the modality ablation: pose only (none), T, A, T+A")
-    off.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    add_json_argument(off)
     off.set_defaults(run=_offline_eval)

@@ -7,7 +7,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from mimictouch_drake.data.raw_streams import RawStreams
-from mimictouch_drake.demos.human_config import HumanDemoConfig
+from mimictouch_drake.demos.human.config import HumanDemoConfig
 
 
 def to_camera_frame(streams: RawStreams, X_WC: RigidTransform, rng, config: HumanDemoConfig):

@@ -13,7 +13,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from mimictouch_drake.actions import (ACTION_SIZE, ApplyDeltaPose, ClampDeltaPose, DeltaPoseBetween,
-                                     PoseToVector, VectorToPose)
+                                      PoseToVector, VectorToPose)
 
 APPROACH, INSERT, HOLD = 0, 1, 2
 

@@ -1,43 +1,41 @@
-"""The sim-as-hardware bench: the simulated station behind the Franka drivers' LCM protocol.
+"""The sim driver: the simulated station behind the Franka drivers' LCM protocol.
 
 `MakeSimDriver` wraps the simulated station so that it consumes `lcmt_panda_command` on
 PANDA_COMMAND and `lcmt_schunk_wsg_command` on PANDA_HAND_COMMAND, and publishes
 `lcmt_panda_status` on PANDA_STATUS and `lcmt_schunk_wsg_status` on PANDA_HAND_STATUS, as Drake's
 Franka and Franka hand drivers do. `mimictouch sim-driver` runs it as its own process
-(`RunSimDriver`); `MakeBenchDiagram` / `BenchEpisode` run it in one process on `memq://` with
-the hardware station and the controller, the hardware station's camera and microphone sources
-fed from the simulated sensors through in-process queues (`SensorTap`).
+(`RunSimDriver`); `bench/episode.py` runs it in one process with the hardware station.
 """
 
 from __future__ import annotations
 
-import copy
 import time
 
 import numpy as np
-from drake import lcmt_panda_command, lcmt_panda_status, lcmt_schunk_wsg_command, lcmt_schunk_wsg_status
+from drake import (lcmt_panda_command, lcmt_panda_status, lcmt_schunk_wsg_command,
+                   lcmt_schunk_wsg_status)
+from pydrake.lcm import DrakeLcmInterface
 from pydrake.manipulation import SchunkWsgCommandReceiver, SchunkWsgStatusSender
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
 from pydrake.systems.primitives import MatrixGain, Multiplexer
 
-from mimictouch_drake.controller import MakeController
+from mimictouch_drake.bench.sensor_tap import SensorTap
+from mimictouch_drake.bench.sim_panda_driver import SimPandaDriver
 from mimictouch_drake.hardware.audio_sources import AudioQueue
 from mimictouch_drake.hardware.frame_sources import FrameQueue
 from mimictouch_drake.hardware.lcm_bus import MakeLcm
-from mimictouch_drake.hardware.sensor_tap import SensorTap
-from mimictouch_drake.hardware.sim_panda_driver import SimPandaDriver
-from mimictouch_drake.scenario import FIXTURES, Scenario
-from mimictouch_drake.simulation import ConnectStationAndController, InsertionEpisode
-from mimictouch_drake.station import FixturePose, MakeStation
+from mimictouch_drake.scenario import Scenario
+from mimictouch_drake.station import MakeStation
 
 # The finger joints' [q1, q2, v1, v2] as the hand's [width, width rate].
 FINGERS_TO_WIDTH = np.array([[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0]])
 
 
-def MakeSimDriver(scenario: Scenario, *, lcm, lcm_interface: bool = True, frame_queue=None,
-                  audio_queue=None, sensor_offset: float = 0.0) -> Diagram:
+def MakeSimDriver(scenario: Scenario, *, lcm: DrakeLcmInterface, lcm_interface: bool = True,
+                  frame_queue: FrameQueue | None = None, audio_queue: AudioQueue | None = None,
+                  sensor_offset: float = 0.0) -> Diagram:
     """The simulated station ("station") and the drivers' side of the LCM protocol, as a
     Diagram named "sim_driver" with no ports. With `frame_queue` and `audio_queue` a SensorTap
     feeds them the simulated tactile frames and audio chunks (at `sensor_offset`). Add an
@@ -92,7 +90,7 @@ def MakeSimDriver(scenario: Scenario, *, lcm, lcm_interface: bool = True, frame_
     return diagram
 
 
-def PrimeSimDriver(sim_driver: Diagram, root_context, lcm) -> None:
+def PrimeSimDriver(sim_driver: Diagram, root_context: Context, lcm: DrakeLcmInterface) -> None:
     """Publishes the first status messages before initialization (the real drivers are already
     running when the controller starts) and delivers them, so the hardware station's subscribers
     start from the simulated start state."""
@@ -100,74 +98,6 @@ def PrimeSimDriver(sim_driver: Diagram, root_context, lcm) -> None:
         publisher = sim_driver.GetSubsystemByName(name)
         publisher.ForcedPublish(publisher.GetMyContextFromRoot(root_context))
     lcm.HandleSubscriptions(0)
-
-
-def BenchScenario(scenario: Scenario) -> Scenario:
-    """The scenario as the in-process bench runs it: one diagram, one clock (the simulation's)."""
-    scenario = copy.deepcopy(scenario)
-    scenario.hardware.panda.clock = "simulation"
-    scenario.hardware.lcm_url = "memq://"
-    scenario.validate()
-    return scenario
-
-
-def MakeBenchDiagram(scenario: Scenario, *, policy: LeafSystem | None = None) -> Diagram:
-    """The sim driver, the hardware station and the controller in one diagram on `memq://`
-    (with the simulation clock: see BenchScenario). Subsystems: "sim_driver" (with the simulated
-    "station" inside), "station" (the hardware one), "controller", "gripper_command"."""
-    scenario = BenchScenario(scenario)
-    lcm = MakeLcm("memq://")
-    frames, audio = FrameQueue(), AudioQueue(scenario.microphone.sample_rate)
-    offset = scenario.plant_config.time_step
-    builder = DiagramBuilder()
-    builder.AddSystem(MakeSimDriver(
-        scenario, lcm=lcm, lcm_interface=False, frame_queue=frames, audio_queue=audio,
-        sensor_offset=offset))
-    station = builder.AddSystem(MakeStation(scenario, hardware=True, lcm=lcm, frame_source=frames,
-                                            audio_source=audio, sensor_offset=offset))
-    controller = builder.AddSystem(MakeController(scenario, policy=policy))
-    ConnectStationAndController(builder, station, controller, scenario)
-    diagram = builder.Build()
-    diagram.set_name("bench")
-    diagram.lcm, diagram.frame_queue, diagram.audio_queue = lcm, frames, audio
-    return diagram
-
-
-class BenchEpisode(InsertionEpisode):
-    """An insertion episode through the bench: the controller drives the hardware station, whose
-    LCM messages drive the simulated station; judged on the simulated plant, as InsertionEpisode."""
-
-    def __init__(self, scenario: Scenario, *, policy: LeafSystem | None = None):
-        self.scenario = BenchScenario(scenario)
-        self.diagram = MakeBenchDiagram(self.scenario, policy=policy)
-        self.simulator = Simulator(self.diagram)
-        ApplySimulatorConfig(self.scenario.simulator_config, self.simulator)
-        self.sim_driver = self.diagram.GetSubsystemByName("sim_driver")
-        self.sim_station = self.sim_driver.GetSubsystemByName("station")
-        self.station = self.diagram.GetSubsystemByName("station")
-        self.plant = self.sim_station.GetSubsystemByName("plant")
-        self._controller = self.diagram.GetSubsystemByName("controller")
-        self._X_WF = FixturePose(self.scenario)
-        self._info = FIXTURES[self.scenario.fixture.name]
-        self._primed = False
-
-    def Prime(self) -> None:
-        """The drivers' first status and the camera's first frame, before initialization."""
-        if self._primed:
-            return
-        self._primed = True
-        image = self.sim_station.GetOutputPort("tactile.image").Eval(
-            self.sim_station.GetMyContextFromRoot(self.context))
-        self.diagram.frame_queue.put(image.data)
-        PrimeSimDriver(self.sim_driver, self.context, self.diagram.lcm)
-
-    def Initialize(self) -> None:
-        self.Prime()
-        self.simulator.Initialize()
-
-    def run(self, *, duration: float | None = None):
-        self.Prime()
-        return super().run(duration=duration)
 
 
 def RunSimDriver(scenario: Scenario, *, lcm_url: str, duration: float = float("inf"),

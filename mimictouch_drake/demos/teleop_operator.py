@@ -11,7 +11,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from mimictouch_drake.actions import ACTION_SIZE, ClampDeltaPose, DeltaPoseBetween
-from mimictouch_drake.systems.operator_sight import Sight
+from mimictouch_drake.demos.human.sight import Sight
 
 APPROACH, DESCEND, HOLD = 0, 1, 2
 

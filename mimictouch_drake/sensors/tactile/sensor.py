@@ -8,9 +8,9 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import LeafSystem, ValueProducer
 from pydrake.systems.sensors import ImageRgb8U
 
-from mimictouch_drake.tactile_rendering import (SHADING_STEP, GelOptics, GelShader, NoiseBank,
-                                                PadGrid, ProjectContact, RasterizePlanes,
-                                                SurfaceFaces)
+from mimictouch_drake.sensors.tactile.rendering import (SHADING_STEP, GelOptics, GelShader,
+                                                        NoiseBank, PadGrid, ProjectContact,
+                                                        RasterizePlanes, SurfaceFaces)
 
 
 @dataclass

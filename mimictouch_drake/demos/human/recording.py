@@ -16,9 +16,9 @@ from __future__ import annotations
 import numpy as np
 
 from mimictouch_drake.data.raw_streams import RawStreams
-from mimictouch_drake.demos.camera_tracking import to_camera_frame
-from mimictouch_drake.demos.human_config import HumanDemoConfig
-from mimictouch_drake.demos.human_episode import HumanDemoEpisode
+from mimictouch_drake.demos.human.camera_tracking import to_camera_frame
+from mimictouch_drake.demos.human.config import HumanDemoConfig
+from mimictouch_drake.demos.human.episode import HumanDemoEpisode
 from mimictouch_drake.scenario import Scenario
 
 __all__ = ["HumanDemoConfig", "HumanDemoEpisode", "collect_human_demo", "process_human_demo"]

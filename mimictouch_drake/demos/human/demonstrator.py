@@ -7,8 +7,8 @@ from pydrake.common.value import Value
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from mimictouch_drake.demos.human_strategy import HumanStrategy
-from mimictouch_drake.demos.human_style import HumanStyle
+from mimictouch_drake.demos.human.strategy import HumanStrategy
+from mimictouch_drake.demos.human.style import HumanStyle
 
 
 class HumanDemonstrator(LeafSystem):

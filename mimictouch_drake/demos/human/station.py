@@ -29,14 +29,16 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
 from mimictouch_drake import MODELS_DIR
-from mimictouch_drake.demos.human_config import HumanDemoConfig
-from mimictouch_drake.demos.human_style import KIND_NAMES, draw_kind, draw_style
+from mimictouch_drake.demos.human.config import HumanDemoConfig
+from mimictouch_drake.demos.human.style import KIND_NAMES, draw_kind, draw_style
 from mimictouch_drake.panda import PEG_RADIUS, X_EP, X_HE, GraspFingerPosition, PegBottomOffset
-from mimictouch_drake.scenario import FIXTURES, Scenario
-from mimictouch_drake.station import PEG_SDF, X_W_TABLE, AddSensorSystems, FixturePose, StartPose
+from mimictouch_drake.world import FIXTURES
+from mimictouch_drake.scenario import Scenario
+from mimictouch_drake.world import PEG_SDF, X_W_TABLE, FixturePose, StartPose
+from mimictouch_drake.station import AddSensorSystems
 from mimictouch_drake.systems.end_effector_pose import EndEffectorPose
 from mimictouch_drake.systems.gripper_driver import GripperDriver
-from mimictouch_drake.systems.human_demonstrator import HumanDemonstrator
+from mimictouch_drake.demos.human.demonstrator import HumanDemonstrator
 from mimictouch_drake.systems.sensor_logger import SensorLogger
 
 HUMAN_URDF = MODELS_DIR / "human" / "human_hand.urdf"
@@ -77,8 +79,8 @@ def MakeHumanStation(scenario: Scenario, seed: int, config: HumanDemoConfig):
     start.rpy_range_deg = list(config.start_rpy_range_deg)
     s2 = copy.copy(scenario)
     s2.start = start
-    X_WE0 = StartPose(s2)
-    X_WF = FixturePose(scenario)
+    X_WE0 = StartPose(s2.start)
+    X_WF = FixturePose(scenario.fixture)
     X_WF_seen = RigidTransform(X_WF.rotation(), X_WF.translation() + np.concatenate(
         [rng.normal(0, config.hole_noise, 2), [0.0]]))
     fixture_info = FIXTURES[scenario.fixture.name]

@@ -8,11 +8,12 @@ import time
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from mimictouch_drake.demos.human_config import HumanDemoConfig
-from mimictouch_drake.demos.human_station import HAND_BODY, MakeHumanStation
-from mimictouch_drake.demos.human_strategy import DONE, GIVE_UP
+from mimictouch_drake.demos.human.config import HumanDemoConfig
+from mimictouch_drake.demos.human.station import HAND_BODY, MakeHumanStation
+from mimictouch_drake.demos.human.strategy import DONE, GIVE_UP
 from mimictouch_drake.panda import X_EP, X_HE
-from mimictouch_drake.scenario import FIXTURES, Scenario
+from mimictouch_drake.world import FIXTURES
+from mimictouch_drake.scenario import Scenario
 from mimictouch_drake.success import EvaluateInsertion
 
 

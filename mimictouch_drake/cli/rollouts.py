@@ -6,15 +6,16 @@ mimictouch_drake/eval/pipeline.py)."""
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import asdict
 from pathlib import Path
+
+from mimictouch_drake.cli.common import (ENCODERS_HELP, add_json_argument, add_scenario_arguments,
+                                        load_scenario, print_json)
 
 
 def _add_policy_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--library", help="knn: the demonstration library file")
-    parser.add_argument("--encoders", help="knn: the encoder checkpoint directory the library was "
-                        "built with (or random-<profile>-<seed>)")
+    parser.add_argument("--encoders", help="knn: " + ENCODERS_HELP)
     parser.add_argument("--demo", help="openloop: the dataset holding the demo to replay")
     parser.add_argument("--demo_index", type=int, default=0,
                         help="openloop: which trajectory of --demo to replay (default 0)")
@@ -26,7 +27,7 @@ def _add_policy_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _spec(args):
-    from mimictouch_drake.eval.rollouts import PolicySpec
+    from mimictouch_drake.policies.factory import PolicySpec
 
     return PolicySpec(args.policy, library=args.library, encoders=args.encoders, demo=args.demo,
                       demo_index=args.demo_index)
@@ -43,18 +44,8 @@ def DescribeEvaluation(label: str, summary: dict) -> str:
             f"{summary['wall_time_s']:.0f} s")
 
 
-def WriteRolloutDiagram(scenario, spec, seed: int, path) -> None:
-    """The Graphviz picture of the diagram of rollout `seed` (station + controller + policy)."""
-    from mimictouch_drake.eval.rollouts import MakePolicy, RolloutScenario
-    from mimictouch_drake.graphviz import WriteDiagramPicture
-    from mimictouch_drake.simulation import MakeInsertionDiagram
-
-    s = RolloutScenario(scenario, seed)
-    WriteDiagramPicture(MakeInsertionDiagram(s, policy=MakePolicy(spec, s)), path)
-
-
-def _evaluate(args, load_scenario) -> int:
-    from mimictouch_drake.eval.rollouts import Evaluate
+def _evaluate(args) -> int:
+    from mimictouch_drake.eval.rollouts import Evaluate, WriteRolloutDiagram
 
     scenario = load_scenario(args)
     spec = _spec(args)
@@ -68,16 +59,16 @@ def _evaluate(args, load_scenario) -> int:
     print(f"outcomes written to {args.csv}")
     for label, path in evaluation.replays.items():
         print(f"replay of a {label}: {path}")
-    if args.json:
-        print(json.dumps(summary))
+    print_json(args, summary)
     return 0
 
 
-def _ablation(args, load_scenario) -> int:
+def _ablation(args) -> int:
     import time
 
     from mimictouch_drake.eval.ablation import RunAblation
-    from mimictouch_drake.eval.rollouts import PolicySpec
+    from mimictouch_drake.eval.rollouts import WriteRolloutDiagram
+    from mimictouch_drake.policies.factory import PolicySpec
 
     start = time.perf_counter()
     scenario = load_scenario(args)
@@ -91,18 +82,17 @@ def _ablation(args, load_scenario) -> int:
     print((Path(args.out) / "ablation.md").read_text())
     print(f"written to {args.out}/ablation.md and ablation.csv (rollouts_<setting>.csv: every "
           "rollout)")
-    if args.json:
-        settings = {r.modality: {k: v for k, v in asdict(r).items() if k != "modality"}
-                    for r in rows}
-        print(json.dumps({"settings": settings, "wall_time_s": time.perf_counter() - start}))
+    settings = {r.modality: {k: v for k, v in asdict(r).items() if k != "modality"} for r in rows}
+    print_json(args, {"settings": settings, "wall_time_s": time.perf_counter() - start})
     return 0
 
 
-def _pipeline(args, load_scenario) -> int:
+def _pipeline(args) -> int:
     import time
 
     from mimictouch_drake.eval.pipeline import RunPipeline
-    from mimictouch_drake.eval.rollouts import PolicySpec
+    from mimictouch_drake.eval.rollouts import WriteRolloutDiagram
+    from mimictouch_drake.policies.factory import PolicySpec
 
     start = time.perf_counter()
     scenario = load_scenario(args)
@@ -115,15 +105,14 @@ def _pipeline(args, load_scenario) -> int:
     print((Path(args.out) / "report.md").read_text())
     wall = time.perf_counter() - start
     print(f"pipeline: report written to {args.out}/report.md in {wall:.0f} s")
-    if args.json:
-        r = result.numbers["rollouts"]
-        print(json.dumps({"offline_mse": result.numbers["offline_mse"], "knn": r["knn"],
-                          "openloop": r["openloop"], "stage_times_s": result.stage_times_s,
-                          "wall_time_s": wall}))
+    r = result.numbers["rollouts"]
+    print_json(args, {"offline_mse": result.numbers["offline_mse"], "knn": r["knn"],
+                      "openloop": r["openloop"], "stage_times_s": result.stage_times_s,
+                      "wall_time_s": wall})
     return 0
 
 
-def add_commands(commands, add_scenario_arguments, load_scenario) -> None:
+def add_commands(commands: argparse._SubParsersAction) -> None:
     ev = commands.add_parser(
         "evaluate", help="closed-loop rollouts of a policy from randomized start poses: "
                          "k/N successes with a 95%% Wilson interval")
@@ -134,8 +123,8 @@ def add_commands(commands, add_scenario_arguments, load_scenario) -> None:
                     help="file for the outcome of every rollout (default rollouts.csv)")
     ev.add_argument("--replays", metavar="DIR",
                     help="write Meshcat replays of one success and one failure into DIR")
-    ev.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
-    ev.set_defaults(run=lambda args: _evaluate(args, load_scenario))
+    add_json_argument(ev)
+    ev.set_defaults(run=_evaluate)
 
     ab = commands.add_parser(
         "ablation", help="the modality ablation: none (pose only) / T / A / T+A, offline MSE on "
@@ -152,8 +141,8 @@ def add_commands(commands, add_scenario_arguments, load_scenario) -> None:
                     help="worker processes (default: one per core, at most --n)")
     ab.add_argument("--out", required=True, help="folder for ablation.md, ablation.csv and the "
                     "rollout outcomes")
-    ab.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
-    ab.set_defaults(run=lambda args: _ablation(args, load_scenario))
+    add_json_argument(ab)
+    ab.set_defaults(run=_ablation)
 
     pipe = commands.add_parser(
         "pipeline", help="the pipeline on a scenario: collect human demos, train the encoders "
@@ -167,5 +156,5 @@ def add_commands(commands, add_scenario_arguments, load_scenario) -> None:
                       "the first rollout")
     pipe.add_argument("--processes", type=int,
                       help="rollout worker processes (default: one per core)")
-    pipe.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
-    pipe.set_defaults(run=lambda args: _pipeline(args, load_scenario))
+    add_json_argument(pipe)
+    pipe.set_defaults(run=_pipeline)

@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from mimictouch_drake.tactile_kernels import AddUpsampled, FillPlanes, ProjectFaces, ShadingDelta
+from mimictouch_drake.sensors.tactile.kernels import (AddUpsampled, FillPlanes, ProjectFaces,
+                                                      ShadingDelta)
 
 SHADING_STEP = 2  # the indentation and its shading are computed on a grid this much coarser
 

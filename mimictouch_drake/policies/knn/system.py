@@ -8,7 +8,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from mimictouch_drake.actions import ACTION_SIZE
-from mimictouch_drake.learning.knn import DemoLibrary
+from mimictouch_drake.policies.knn.library import DemoLibrary
 
 
 class KnnPolicy(LeafSystem):

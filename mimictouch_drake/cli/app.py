@@ -1,0 +1,57 @@
+"""The `mimictouch` command: the parser of every command group, and `main`."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+
+from mimictouch_drake.cli import demos, encoders, policy, rollouts, station
+
+# Each command group's module adds its subcommands with `add_commands(commands)`.
+COMMAND_GROUPS = (station, demos, encoders, policy, rollouts)
+
+
+def MakeParser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mimictouch", description="MimicTouch on Drake: learning contact-rich insertion "
+                                       "from human tactile demonstrations.")
+    commands = parser.add_subparsers(dest="command", required=True)
+    for group in COMMAND_GROUPS:
+        group.add_commands(commands)
+    return parser
+
+
+def main(argv=None) -> int:
+    import pydrake.common  # noqa: F401  (sets up Drake's logger, which we then quiet)
+
+    # Drake's notices (e.g. that TAMSI, which a scenario may still pick, is deprecated).
+    logging.getLogger("drake").setLevel(logging.ERROR)
+    args = MakeParser().parse_args(argv)
+    if getattr(args, "duration", None) is not None and args.duration <= 0:
+        print("mimictouch: --duration must be > 0 s", file=sys.stderr)
+        return 2
+    previous = _end_on_sigterm()
+    try:
+        return args.run(args)
+    except (ValueError, RuntimeError, OSError) as e:
+        print(f"mimictouch {args.command}: {e}", file=sys.stderr)
+        return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _end_on_sigterm():
+    """Makes SIGTERM end the command as an exception would, so that what is open is closed on the
+    way out (rollout worker pools are terminated, not left running); returns the handler it
+    replaced (None when this is not the main thread, where signals cannot be handled)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def end(signum, frame):
+        raise SystemExit(128 + signum)
+
+    return signal.signal(signal.SIGTERM, end)

@@ -1,0 +1,41 @@
+"""What every command shares: the scenario arguments, --json, the encoders argument."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from mimictouch_drake import INSERTION_SCENARIOS
+from mimictouch_drake.scenario import LoadScenario, Scenario
+
+ENCODERS_HELP = ("the encoder checkpoint directory (mimictouch train-encoders), or "
+                 "random-<profile>-<seed> (e.g. random-cpu-0) for randomly initialized encoders, "
+                 "for quick runs")
+
+
+def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
+    """--scenario_file, --scenario_name, --scenario_text and --graphviz."""
+    parser.add_argument("--scenario_file", default=str(INSERTION_SCENARIOS),
+                        help="YAML file of named scenarios (default: diagrams/insertion.yaml)")
+    parser.add_argument("--scenario_name", default="Default",
+                        help="scenario to load from the file (default: Default)")
+    parser.add_argument("--scenario_text", default="{}",
+                        help="YAML applied on top of the named scenario, e.g. '{start: {seed: 3}}'")
+    parser.add_argument("--graphviz", metavar="FILE",
+                        help="also write the diagram's Graphviz picture (.svg, .png or .dot)")
+
+
+def load_scenario(args: argparse.Namespace) -> Scenario:
+    """The scenario the arguments of `add_scenario_arguments` name."""
+    return LoadScenario(filename=args.scenario_file, scenario_name=args.scenario_name,
+                        scenario_text=args.scenario_text)
+
+
+def add_json_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+
+
+def print_json(args: argparse.Namespace, summary: dict) -> None:
+    """The command's summary as one JSON line, when --json was given."""
+    if args.json:
+        print(json.dumps(summary))
