@@ -6,7 +6,7 @@ The controller is the same for the simulated and the hardware station. Its ports
            action_count (actions applied so far)
 The policy is any system with an `X_WE` input and an `action` output (6D delta pose): a LeafSystem
 (the scripted insertion, the open-loop replay) or a Diagram, such as `MakeKnnPolicy`'s (the tactile
-and audio encoders feeding the kNN policy), which makes this the whole controller of DESIGN.md;
+and audio encoders feeding the kNN policy), which makes this the whole controller of the paper;
 so is the optional residual policy, whose action is clipped to the paper's limits and added
 (ActionComposer). Their other inputs are exported under their own names (e.g. `tactile.image`,
 `audio.window`), for the diagram around the controller to connect

@@ -1,4 +1,4 @@
-"""Tests for the ContactMicrophone and its DSP (mimictouch_drake.audio_synthesis)."""
+"""Tests for the ContactMicrophone and its DSP (sensors/microphone/synthesis.py)."""
 
 from __future__ import annotations
 

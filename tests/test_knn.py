@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.distance import cdist, pdist
 from scipy.spatial.transform import Rotation
 
-from mimictouch_drake.policies.knn import search as knn_faiss_search
+from mimictouch_drake.policies.knn import search as knn_search
 from mimictouch_drake.learning.action_mse import normalized_action_mse
 from mimictouch_drake.policies.knn.library import DemoLibrary
 from mimictouch_drake.policies.knn.distances import k_smallest
@@ -112,13 +112,13 @@ def test_numpy_and_faiss_give_identical_neighbours(large, weights, monkeypatch):
     keys, library = large
     lib = library.with_weights(weights, k=5)
     final_at_first = []  # whether the candidates' bound settled each query
-    rerank = knn_faiss_search.rerank
+    rerank = knn_search.rerank
 
     def counted(exact, k, rows, lower, kth=np.inf, chunk=16):
         final_at_first.append(kth == np.inf)
         return rerank(exact, k, rows, lower, kth, chunk)
 
-    monkeypatch.setattr(knn_faiss_search, "rerank", counted)
+    monkeypatch.setattr(knn_search, "rerank", counted)
     for noise in (0.05, 0.5, 3.0):
         for yT, yA, X in _queries(keys, 15, seed=int(10 * noise)):
             q = lib.query_keys(yT, yA, X)

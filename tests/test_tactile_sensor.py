@@ -7,7 +7,7 @@ station's start pose holds it), both fingers driven by `GripperDriver`, the peg 
 station's plant settings (`LoadScenario().plant_config`: SAP, hydroelastic, polygon surfaces).
 Every expected figure is
 computed here from the plant's geometry (the pad frame's pose, the peg's frames), the solver's
-own contact forces and the image convention stated in `tactile_rendering.py`'s docstring
+own contact forces and the image convention stated in `sensors/tactile/rendering.py`'s docstring
 (pixel (v, u) has its centre at x = (u + 0.5 - W/2) s, y = (H/2 - v - 0.5) s in the pad frame P).
 """
 
@@ -150,7 +150,7 @@ def _grasped_peg_moved(*, along_hand=(0.0, 0.0, 0.0)) -> RigidTransform:
 
 
 def _pixel_centres(config: TactileSensorConfig):
-    """(x, y) in P of every pixel centre, from tactile_rendering.py's stated convention."""
+    """(x, y) in P of every pixel centre, from sensors/tactile/rendering.py's stated convention."""
     v, u = np.mgrid[0:config.height, 0:config.width].astype(float)
     s = config.pixel_size
     return (u + 0.5 - config.width / 2) * s, (config.height / 2 - v - 0.5) * s

@@ -42,7 +42,7 @@ DEMOS, ROLLOUTS, FIRST_SEED = 12, 8, 0
 # along +x (the peg drops in, and the pose key then picks the demos' insertion). The kNN
 # failures: the peg turning in the grasp on the rim, jamming tilted ("not deep enough"), or
 # sliding past the hole. Each success climbs through its demos' serial numbers with a Spearman
-# trend above 0.7. (Measured with the tactile raster of tactile_kernels.FillPlanes; before it,
+# trend above 0.7. (Measured with the tactile raster of sensors.tactile.kernels.FillPlanes; before it,
 # with cv2.fillPoly, all three made 15/32 and touch and pose 18/32, pose only the same 8/32.)
 # With 6 demos all three and pose only tied (16/32 each, measured before the tactile noise's
 # per-frame offsets changed).

@@ -9,7 +9,7 @@ whose docstring documents every group, dataset and attribute of the file).
 What X_WE means for a human demonstration (and why a robot policy can use it as its end-effector
 pose): the tracked fingertip frame E of the human hand sits where the robot's `panda_ee` frame sits
 on the Panda hand, between the two pads' centres, z pointing along the fingers, and the peg is held
-at the same `X_EP` in both hands (`mimictouch_drake.panda.X_EP`); see `demos/human_station.py`.
+at the same `X_EP` in both hands (`mimictouch_drake.panda.X_EP`); see `demos/human/station.py`.
 """
 
 from mimictouch_drake.data.dataset_info import dataset_info

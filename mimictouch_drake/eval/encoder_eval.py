@@ -36,6 +36,7 @@ import numpy as np
 from mimictouch_drake.data.dataset import PHASES, Trajectory
 from mimictouch_drake.files import WriteAtomically
 from mimictouch_drake.learning.byol_a import BYOLAConfig, log_mel_spectrogram
+from mimictouch_drake.learning.neighbours import nearest_rows, principal_basis
 
 # The labelled phases (the dataset's PHASES without -1, unknown).
 PHASE_LABELS = tuple(p for p in sorted(PHASES) if p >= 0)
@@ -102,18 +103,12 @@ def knn_predict(train_x: np.ndarray, train_y: np.ndarray, query_x: np.ndarray, *
     if not 1 <= k <= len(train_x):
         raise EncoderEvalError(f"k: expected 1 .. {len(train_x)} (the training samples), got {k}")
     train_y = np.asarray(train_y)
-    train_sq = np.einsum("ij,ij->i", train_x, train_x)
+    labels = train_y[nearest_rows(train_x, query_x, k, chunk=chunk)]  # nearest first
     predictions = np.empty(len(query_x), train_y.dtype)
-    for start in range(0, len(query_x), chunk):
-        q = query_x[start:start + chunk]
-        d2 = train_sq[None, :] - 2.0 * q @ train_x.T + np.einsum("ij,ij->i", q, q)[:, None]
-        nearest = np.argpartition(d2, k - 1, axis=1)[:, :k]
-        order = np.take_along_axis(d2, nearest, axis=1).argsort(axis=1, kind="stable")
-        labels = train_y[np.take_along_axis(nearest, order, axis=1)]  # nearest first
-        for row, neighbours in enumerate(labels):
-            values, counts = np.unique(neighbours, return_counts=True)
-            tied = values[counts == counts.max()]
-            predictions[start + row] = neighbours[np.isin(neighbours, tied)][0]
+    for row, neighbours in enumerate(labels):
+        values, counts = np.unique(neighbours, return_counts=True)
+        tied = values[counts == counts.max()]
+        predictions[row] = neighbours[np.isin(neighbours, tied)][0]
     return predictions
 
 
@@ -258,20 +253,12 @@ _TITLES = {"tactile": "tactile, trained", "random_tactile": "tactile, random ini
            "random_audio": "audio, random init", "raw_audio": "audio, raw log-mel"}
 
 
-def principal_components(x: np.ndarray, n: int = 2, *, oversampling: int = 10,
-                         power_iterations: int = 4, seed: int = 0) -> np.ndarray:
-    """The projection of the rows of `x` on their first `n` principal components, by randomized
-    subspace iteration (Halko, Martinsson and Tropp, 2011): a few products with `x` instead of a
-    full SVD of a (thousands x thousands) matrix."""
-    centred = np.asarray(x, np.float64) - np.mean(x, axis=0)
-    width = min(n + oversampling, *centred.shape)
-    q = centred @ np.random.default_rng(seed).normal(size=(centred.shape[1], width))
-    for _ in range(power_iterations):
-        q, _ = np.linalg.qr(q)
-        q = centred @ (centred.T @ q)
-    q, _ = np.linalg.qr(q)
-    _, _, vt = np.linalg.svd(q.T @ centred, full_matrices=False)
-    return centred @ vt[:n].T
+def principal_components(x: np.ndarray, n: int = 2, *, seed: int = 0) -> np.ndarray:
+    """The projection of the rows of `x` on their first `n` principal components (randomized
+    subspace iteration: `learning.neighbours.principal_basis` with four power iterations)."""
+    x = np.asarray(x, np.float64)
+    mean = x.mean(axis=0)
+    return (x - mean) @ principal_basis(x, mean, n, seed, power_iterations=4)
 
 
 def plot_embeddings(evaluation: EncoderEvaluation, path: str | Path) -> Path:

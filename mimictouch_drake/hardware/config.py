@@ -1,7 +1,7 @@
 """The scenario's `hardware` section: the Panda and its hand over LCM, the GelSight Mini camera,
 the contact microphone, and the sim-as-hardware bench.
 
-`HardwareConfig` is what `MakeHardwareStation` and the bench (`mimictouch_drake.bench`) read;
+`HardwareConfig` is what `HardwareStation` and the bench (`mimictouch_drake.bench`) read;
 the scenario holds one, so a YAML scenario file configures a real robot as it does a simulated one.
 """
 

@@ -1,10 +1,12 @@
-"""Learning code for MimicTouch: representation learning and (later) policies.
+"""Learning code: the tactile and audio representations and the action metric (torch only).
 
-Everything in this package depends on torch (and torchvision) only: no Drake imports, so it can be
-used, tested and trained without a Drake installation. Drake wrappers live elsewhere and only turn
-port values into calls on these modules.
+  byol.py        BYOL for GelSight tactile images (section 3.2)
+  byol_a.py      BYOL-A for contact-microphone audio
+  encoders.py    Encoders: the trained (or random) tactile and audio encoders as one object
+  training.py    train_encoders: both encoders on a dataset, resumably, with checkpoints
+  action_mse.py  the paper's action MSE
+  neighbours.py  nearest rows and randomized principal directions (numpy), shared by kNN and eval
+
+Nothing here imports Drake: it can be used, tested and trained without it. The Drake systems
+that run the encoders in a diagram are `systems/tactile_encoder.py` and `systems/audio_encoder.py`.
 """
-
-from mimictouch_drake.learning.byol import BYOL, BYOLConfig, TactileAugment
-
-__all__ = ["BYOL", "BYOLConfig", "TactileAugment"]

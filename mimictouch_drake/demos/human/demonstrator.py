@@ -13,12 +13,12 @@ from mimictouch_drake.demos.human.style import HumanStyle
 
 class HumanDemonstrator(LeafSystem):
     """A person holding the peg between index finger (the GelSight gel) and thumb, inserting it the
-    way people do (`demos/human_strategy.py`): reach above the hole as seen, tilt the peg, come down
+    way people do (`demos/human/strategy.py`): reach above the hole as seen, tilt the peg, come down
     until the touch of the rim is felt, slide towards the hole by feel keeping a light axial load
     until the lowest edge drops over the rim, go on to the hole's centre as located by that drop,
     straighten, and push to depth, searching in a small spiral while stuck. It reacts to the
     fingertip pose, the pad force and the sound (a loud impact makes it slow down); nothing is
-    precomputed except where it saw the hole. The demo's `style` (`demos/human_style.py`) sets
+    precomputed except where it saw the hole. The demo's `style` (`demos/human/style.py`) sets
     speed, tilt, approach direction, hesitations and its kind: nominal, suboptimal (wanders,
     slower), careless (skips the sliding and straightens where it touched) or quitter (gives up
     after a short slide). With `blank_touch` the pad force reads zero: the person cannot tell
@@ -27,7 +27,7 @@ class HumanDemonstrator(LeafSystem):
     Inputs: `X_WE` (the fingertip frame E, between the pads), `pad_force` ([normal, shear_x,
     shear_y] on the gel, N), `audio_window`. Outputs: `hand_desired_state` (the PD targets of the
     hand's actuators: chain positions x, y, z, yaw, pitch, roll, two ignored finger entries, then
-    zero velocities), `X_WE_desired` and `phase` (`demos/human_strategy.py`'s PHASE_NAMES).
+    zero velocities), `X_WE_desired` and `phase` (`demos/human/strategy.py`'s PHASE_NAMES).
 
     .. pydrake_system::
 

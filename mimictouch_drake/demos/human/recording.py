@@ -1,12 +1,12 @@
 """The simulated human demonstration (MimicTouch section 3.1), from the run to the Trajectory.
 
-`collect_human_demo(scenario, seed, config)` runs one demonstration (demos/human_episode.py, the
-diagram in demos/human_station.py, the person in systems/human_demonstrator.py and
-demos/human_strategy.py) and returns the raw streams in the camera frame (demos/camera_tracking.py)
+`collect_human_demo(scenario, seed, config)` runs one demonstration (demos/human/episode.py, the
+diagram in demos/human/station.py, the person in demos/human/demonstrator.py and
+demos/human/strategy.py) and returns the raw streams in the camera frame (demos/human/camera_tracking.py)
 and an info dict; `process_human_demo` runs the paper's processing (hand-eye calibration, transform
 to the robot frame, outlier removal and low-pass, alignment to 15 Hz) to a Trajectory with source
 "human". Its X_WE is the tracked fingertip frame E in the robot base frame, the frame the robot's
-`ee.X_WE` reports (see demos/human_station.py for how E and the peg relate in both hands), off by
+`ee.X_WE` reports (see demos/human/station.py for how E and the peg relate in both hands), off by
 the calibration's error (each demo draws its own six grips: a median of 0.5 mm and 0.06 degrees,
 at most 1.1 mm and 0.12 degrees over seeds 0-29).
 """

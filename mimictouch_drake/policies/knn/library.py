@@ -1,17 +1,17 @@
 """The demonstration library and its nearest-neighbour action prediction (VINN, as MimicTouch extends it).
 
 A `DemoLibrary` holds one key per aligned demonstration sample (tactile embedding, audio embedding,
-pose features: `knn_keys`), each input normalized so that its largest pairwise distance in the
+pose features: `keys.py`), each input normalized so that its largest pairwise distance in the
 library is 1, with the sample's 6D action, its trajectory id and its serial number.
 
 Distance and prediction
 -----------------------
 As the paper, the distance of a query to a key is the weighted sum of the three per-input
-Euclidean distances (`knn_distances`, computed the same way for every search); a weight of 0
+Euclidean distances (`distances.py`, computed the same way for every search); a weight of 0
 removes that input (the modality ablation: pose only, T, A, T+A). The k nearest keys (ties broken
 by the lower key index) are weighted by softmax(-distance), without a temperature as in VINN, and
 their actions averaged. k is chosen from a list by leave-one-trajectory-out validation MSE
-(`knn_validation`).
+(`validation.py`).
 
 Search
 ------
@@ -19,13 +19,13 @@ Two exact methods that give the same neighbours (the same indices in the same or
 distances, bit for bit):
 
 * ``numpy``: the exact distance to every key, then the k smallest by (distance, index)
-  (`knn_distances`);
+  (`distances.py`);
 * ``faiss``: candidates from faiss indexes of projected keys, with bounds that make the answer
-  exact (`knn_faiss_search`); only a few full keys are read per query.
+  exact (`search.py`); only a few full keys are read per query.
 
 ``auto`` uses numpy for libraries of up to 256 keys and faiss above.
 
-The library is saved and loaded with `knn_file` (atomically, every field validated, and with the
+The library is saved and loaded with `file.py` (atomically, every field validated, and with the
 identity of the encoders the keys were made with).
 """
 
@@ -96,7 +96,7 @@ class DemoLibrary:
         actions, (N,) trajectory ids and serial numbers. `k` is one k or a list to choose from by
         validation MSE.
 
-        `search_rank` is the rank of the faiss search's projections (`knn_faiss_search`); any rank
+        `search_rank` is the rank of the faiss search's projections (`search.py`); any rank
         gives the same neighbours. 32 rather than 64 reads half the basis per query: 0.35 instead
         of 0.43 ms for 1,500 synthetic keys of 2 x 2048 dimensions, the same time for 100,000 and
         for a 792-key library of 2 x 512 (whose embeddings hold 99% of their variance in 42
@@ -230,7 +230,7 @@ class DemoLibrary:
 
     def distances(self, q: dict, rows=None) -> np.ndarray:
         """Exact weighted distances of the normalized query `q` to the keys `rows` (default all),
-        as every search computes them (`knn_distances`)."""
+        as every search computes them (`distances.py`)."""
         return weighted_distances(self._keys, self._active,
                                   [q[m].astype(np.float32) for m, _ in self._active], rows)
 
@@ -274,7 +274,7 @@ class DemoLibrary:
                                  f"give {dim}")
 
     def save(self, path) -> Path:
-        """Writes the library to `path` (.npz) atomically (`knn_file`)."""
+        """Writes the library to `path` (.npz) atomically (`file.py`)."""
         return write_library_file(self, path)
 
     @classmethod

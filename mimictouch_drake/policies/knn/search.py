@@ -22,32 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-def principal_basis(X: np.ndarray, mean: np.ndarray, rank: int, seed: int,
-                    block: int = 16384) -> np.ndarray:
-    """(D, r) orthonormal leading principal directions of X - mean (a randomized range finder with
-    two power iterations, seeded), the identity when D <= rank."""
-    N, D = X.shape
-    if D <= rank:
-        return np.eye(D)
-    r = min(rank, N)
-    rng = np.random.default_rng(seed)
-
-    def times(M):  # (X - mean) @ M, by blocks of rows
-        return np.concatenate([(X[s:s + block].astype(np.float64) - mean) @ M
-                               for s in range(0, N, block)])
-
-    def transposed_times(M):  # (X - mean).T @ M
-        out = np.zeros((D, M.shape[1]))
-        for s in range(0, N, block):
-            out += (X[s:s + block].astype(np.float64) - mean).T @ M[s:s + block]
-        return out
-
-    Q, _ = np.linalg.qr(times(rng.standard_normal((D, min(r + 10, D)))))
-    for _ in range(2):
-        Q, _ = np.linalg.qr(times(transposed_times(Q)))
-    _, _, Vt = np.linalg.svd(transposed_times(Q).T, full_matrices=False)
-    return Vt[:r].T
+from mimictouch_drake.learning.neighbours import principal_basis
 
 
 def project_rows(X: np.ndarray, mean: np.ndarray, basis: np.ndarray,

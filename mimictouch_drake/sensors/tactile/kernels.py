@@ -1,4 +1,4 @@
-"""The tactile renderer's per-pixel loops, compiled with numba (see tactile_rendering.py).
+"""The tactile renderer's per-pixel loops, compiled with numba (see rendering.py).
 
 Each kernel does in one pass what a chain of numpy and OpenCV calls did with temporaries: inside
 a running simulation a frame's cost was mostly Python overhead and memory traffic with cold

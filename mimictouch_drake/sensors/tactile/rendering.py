@@ -1,5 +1,5 @@
 """Rendering an optical tactile sensor's image from hydroelastic contact surfaces (numpy, OpenCV
-and the numba kernels of tactile_kernels).
+and the numba kernels of kernels.py).
 
 Pad frame P: origin at the centre of the gel's surface, z out of the gel, x along image columns,
 y against image rows (image row 0 is at +y). Pixel (row v, column u) has its centre at
@@ -197,7 +197,7 @@ class GelShader:
     """Shades one sensor's frames: the background, shaded by the pressed gel's normals, plus noise.
 
     The shading is computed on the indentation's (coarser) grid and added to the image,
-    interpolated to full resolution, only over the rows it changes (tactile_kernels); the noise is
+    interpolated to full resolution, only over the rows it changes (kernels.py); the noise is
     added to the background in bytes. A frame allocates no full-size float arrays and reads
     little memory (in a running simulation the cost of a frame is mostly memory traffic and cold
     caches).
