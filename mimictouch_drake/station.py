@@ -47,6 +47,18 @@ from mimictouch_drake.systems.payload_gravity_compensation import PayloadGravity
 from mimictouch_drake.world import FIXTURES, PEG_SDF, X_W_TABLE, ComputeStartState, FixturePose
 
 
+# Where Meshcat's camera looks from, relative to the point between the hole and the start pose:
+# in front of the robot and to its right, a little above the hand, so that the hand, the peg and
+# the hole fill the view (Meshcat's own default shows the arm small in the distance).
+CAMERA_OFFSET = np.array([0.38, -0.32, 0.12])  # m, world axes
+
+
+def FrameTaskInMeshcat(meshcat: Meshcat, scenario: Scenario) -> None:
+    """Points Meshcat's camera at the hand and the hole of `scenario` (replays open framed so)."""
+    target = 0.5 * (np.asarray(scenario.fixture.translation) + np.asarray(scenario.start.translation))
+    meshcat.SetCameraPose(target + CAMERA_OFFSET, target)
+
+
 def _exclude_robot_self_collisions(plant, scene_graph, instances) -> None:
     bodies = [plant.get_body(i) for m in instances for i in plant.GetBodyIndices(m)]
     robot = plant.CollectRegisteredGeometries(bodies)
@@ -183,6 +195,7 @@ def MakeStation(scenario: Scenario, *, meshcat: Meshcat | None = None, sensors: 
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
                                        MeshcatVisualizerParams(role=Role.kIllustration))
+        FrameTaskInMeshcat(meshcat, scenario)
     diagram = builder.Build()
     diagram.set_name("station")
     return diagram
