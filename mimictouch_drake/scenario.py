@@ -19,6 +19,7 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import yaml
 from pydrake.common.yaml import yaml_load, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
@@ -202,20 +203,38 @@ def _check_value(kind, value, name: str) -> None:
         _check_data(kind, value, name)
 
 
+def _ParseYaml(**source) -> object:
+    """yaml_load(filename=...) or yaml_load(data=...), a malformed text reported in one line with
+    where it stopped being YAML."""
+    try:
+        return yaml_load(**source)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+        raise ScenarioError(f"malformed YAML{at}: {problem}") from None
+
+
 def LoadScenario(*, filename: str | Path | None = None, scenario_name: str | None = None,
                  scenario_text: str = "{}") -> Scenario:
     """Loads `scenario_name` from `filename`, then applies `scenario_text` (YAML) on top.
 
-    Errors name the file, the scenario and the field.
+    Errors name the file, the scenario and the field (or, for text that is not YAML, where it
+    stops being YAML): a bad value in the file is blamed on the file's scenario, one in
+    `scenario_text` on scenario_text.
     """
     scenario = Scenario()
     where = "scenario_text"
     try:
         if filename is not None:
             where = f"{filename}"
-            raw = yaml_load(filename=str(filename))
+            if not Path(filename).is_file():
+                raise ScenarioError("no such scenario file")
+            raw = _ParseYaml(filename=str(filename))
+            if not isinstance(raw, dict):
+                raise ScenarioError(f"expected a mapping of scenario names, got {raw!r}")
             if scenario_name is None:
-                raise ScenarioError(f"--scenario_name is required; {filename} names {sorted(raw)}")
+                raise ScenarioError(f"--scenario_name is required; the file names {sorted(raw)}")
             if scenario_name not in raw:
                 raise ScenarioError(
                     f"no scenario '{scenario_name}'; the file names {sorted(raw)}")
@@ -223,8 +242,9 @@ def LoadScenario(*, filename: str | Path | None = None, scenario_name: str | Non
             _check_data(Scenario, raw[scenario_name], "")
             scenario = yaml_load_typed(schema=Scenario, filename=str(filename),
                                        child_name=scenario_name, defaults=scenario)
+            scenario.validate()
         where = "scenario_text"
-        _check_data(Scenario, yaml_load(data=scenario_text) or {}, "")
+        _check_data(Scenario, _ParseYaml(data=scenario_text) or {}, "")
         scenario = yaml_load_typed(schema=Scenario, data=scenario_text, defaults=scenario)
         scenario.validate()
     except ScenarioError as e:

@@ -49,6 +49,15 @@ def test_bad_input_names_what_is_wrong(capsys, tmp_path):
     assert "x.gif" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("duration", ["nan", "inf", "-1", "0", "soon"])
+def test_non_finite_or_non_positive_durations_are_refused(capsys, duration):
+    for command in ("simulate", "sim-driver"):
+        with pytest.raises(SystemExit) as info:
+            main([command, "--duration", duration])
+        assert info.value.code == 2
+        assert "--duration" in capsys.readouterr().err
+
+
 def test_paper_sets_writes_the_three_sets(tmp_path, capsys):
     out = tmp_path / "sets"
     assert main(["paper-sets", "--out_dir", str(out), "--representation", "2", "--library", "1",

@@ -127,6 +127,33 @@ def test_bad_field_in_file_names_file_scenario_and_field(tmp_path):
     assert "bad.yaml" in message and "Bad" in message
 
 
+def test_bad_value_in_file_is_blamed_on_the_file_not_the_text(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("Bad:\n  start: {seed: -2}\n")
+    with pytest.raises(ScenarioError) as info:
+        LoadScenario(filename=path, scenario_name="Bad",
+                     scenario_text="{robot: {kp: [1, 1, 1, 1, 1, 1, 1]}}")
+    message = str(info.value)
+    assert message.startswith(f"{path} scenario 'Bad': start.seed") and "scenario_text" not in message
+
+
+@pytest.mark.parametrize("source", ["text", "file"])
+def test_malformed_yaml_is_one_line_naming_the_source_and_where(tmp_path, source):
+    broken = "Bad:\n  start: {seed: [3\n"
+    path = tmp_path / "broken.yaml"
+    path.write_text(broken)
+    with pytest.raises(ScenarioError) as info:
+        if source == "text":
+            LoadScenario(scenario_text="{start: {seed: 3")
+        else:
+            LoadScenario(filename=path, scenario_name="Bad")
+    message = str(info.value)
+    assert "\n" not in message and "malformed YAML at line" in message
+    assert message.startswith("scenario_text: " if source == "text" else f"{path}: ")
+    with pytest.raises(ScenarioError, match="no such scenario file"):
+        LoadScenario(filename=tmp_path / "missing.yaml", scenario_name="Default")
+
+
 def test_unknown_scenario_name_is_named(scenario_file):
     with pytest.raises(ScenarioError) as info:
         load(scenario_file, "NoSuchScenario")

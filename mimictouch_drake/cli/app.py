@@ -30,9 +30,6 @@ def main(argv=None) -> int:
     # Drake's notices (e.g. that TAMSI, which a scenario may still pick, is deprecated).
     logging.getLogger("drake").setLevel(logging.ERROR)
     args = MakeParser().parse_args(argv)
-    if getattr(args, "duration", None) is not None and args.duration <= 0:
-        print("mimictouch: --duration must be > 0 s", file=sys.stderr)
-        return 2
     previous = _end_on_sigterm()
     try:
         return args.run(args)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 
 from mimictouch_drake import INSERTION_SCENARIOS
 from mimictouch_drake.scenario import LoadScenario, Scenario
@@ -39,3 +40,14 @@ def print_json(args: argparse.Namespace, summary: dict) -> None:
     """The command's summary as one JSON line, when --json was given."""
     if args.json:
         print(json.dumps(summary))
+
+
+def positive_seconds(text: str) -> float:
+    """An argparse type: a finite duration > 0 s (nan would simulate nothing, inf forever)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds > 0, got {text!r}")
+    return value

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from mimictouch_drake.cli.common import (add_json_argument, add_scenario_arguments, load_scenario,
-                                        print_json)
+                                        positive_seconds, print_json)
 
 
 def _simulate(args) -> int:
@@ -81,7 +81,7 @@ def _sim_driver(args) -> int:
 def add_commands(commands: argparse._SubParsersAction) -> None:
     sim = commands.add_parser("simulate", help="run the scripted insertion on a scenario")
     add_scenario_arguments(sim)
-    sim.add_argument("--duration", type=float, help="simulate this long (s) instead of one episode")
+    sim.add_argument("--duration", type=positive_seconds, help="simulate this long (s) instead of one episode")
     sim.add_argument("--meshcat", action="store_true", help="show the simulation in Meshcat")
     sim.add_argument("--record", metavar="HTML", help="write a standalone Meshcat replay file")
     sim.add_argument("--save-sensors", dest="save_sensors", metavar="DIR",
@@ -101,7 +101,8 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
                            "(PANDA_COMMAND/PANDA_STATUS), for the hardware station to drive")
     add_scenario_arguments(drv)
     drv.add_argument("--lcm_url", help="LCM URL (default: the scenario's hardware.lcm_url)")
-    drv.add_argument("--duration", type=float, help="stop after this many simulated seconds")
+    drv.add_argument("--duration", type=positive_seconds,
+                     help="stop after this many simulated seconds (default: run until Ctrl-C)")
     drv.add_argument("--realtime_rate", type=float, default=1.0,
                      help="pace the simulation at this multiple of real time (0: as fast as "
                           "possible; default 1, as a robot)")
