@@ -12,7 +12,8 @@ from pydrake.systems.analysis import Simulator
 
 from mimictouch_drake.actions import DeltaPoseBetween
 from mimictouch_drake.data.dataset import Trajectory, write_dataset
-from mimictouch_drake.eval.rollouts import Evaluate, FailureReason, RolloutScenario, WilsonInterval
+from mimictouch_drake.eval.rollouts import (Evaluate, FailureReason, ReadOutcomesCsv, RolloutScenario,
+                                           WilsonInterval)
 from mimictouch_drake.policies.factory import PolicySpec
 from mimictouch_drake.eval.shifts import EvaluateShifts
 from mimictouch_drake.scenario import LoadScenario
@@ -160,8 +161,55 @@ def test_evaluate_command_prints_the_summary_as_json_and_writes_the_csv(tmp_path
     assert set(summary) == {"successes", "n", "success_rate", "ci_low", "ci_high", "wall_time_s"}
     assert summary["n"] == 1 and summary["successes"] == 0
     assert [r["seed"] for r in csv.DictReader(open(out))] == ["2"]
-    assert main(["evaluate", "--policy", "knn", "--n", "1"]) == 1
+    assert main(["evaluate", "--policy", "knn", "--n", "1", "--csv", str(tmp_path / "k.csv")]) == 1
     assert "--library" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # no silent ./rollouts.csv: the user names the file
+        main(["evaluate", "--policy", "scripted", "--n", "1"])
+    assert "--csv" in capsys.readouterr().err
+
+
+def test_an_interrupted_evaluation_keeps_its_rollouts_and_a_rerun_runs_only_the_rest(
+        tmp_path, scenario_file, monkeypatch):
+    import mimictouch_drake.eval.rollouts as rollouts
+
+    scenario = LoadScenario(filename=scenario_file, scenario_name="Default",
+                            scenario_text="{controller: {max_actions: 3}}")
+    spec, out = PolicySpec("scripted"), tmp_path / "outcomes.csv"
+    real, ran = rollouts.RunRollout, []
+
+    def interrupted_at_seed_2(scenario, spec, seed, **options):
+        if seed == 2:
+            raise KeyboardInterrupt
+        ran.append(seed)
+        return real(scenario, spec, seed, **options)
+
+    monkeypatch.setattr(rollouts, "RunRollout", interrupted_at_seed_2)
+    with pytest.raises(KeyboardInterrupt):
+        Evaluate(scenario, spec, n=4, seed=0, processes=1, csv_path=out, progress=False)
+    kept = ReadOutcomesCsv(out)
+    assert [o.seed for o in kept] == [0, 1] and ran == [0, 1]
+
+    ran.clear()
+    monkeypatch.setattr(rollouts, "RunRollout", lambda *a, **k: ran.append(a[2]) or real(*a, **k))
+    evaluation = Evaluate(scenario, spec, n=4, seed=0, processes=1, csv_path=out, progress=False)
+    assert ran == [2, 3]  # only the missing seeds
+    assert [o.seed for o in evaluation.outcomes] == [0, 1, 2, 3]
+    assert evaluation.outcomes[:2] == kept
+    assert ReadOutcomesCsv(out) == evaluation.outcomes
+    ran.clear()
+    Evaluate(scenario, spec, n=4, seed=0, processes=1, csv_path=out, progress=False)
+    assert ran == []  # a finished evaluation is only read back
+
+    # Someone else's file is never overwritten.
+    other = LoadScenario(filename=scenario_file, scenario_name="Shift",
+                         scenario_text="{controller: {max_actions: 3}}")
+    with pytest.raises(ValueError, match="another run .*scenario"):
+        Evaluate(other, spec, n=1, seed=0, processes=1, csv_path=out, progress=False)
+    foreign = tmp_path / "notes.csv"
+    foreign.write_text("a,b\n1,2\n")
+    with pytest.raises(ValueError, match="not written by an evaluation"):
+        Evaluate(scenario, spec, n=1, seed=0, processes=1, csv_path=foreign, progress=False)
+    assert foreign.read_text() == "a,b\n1,2\n" and ReadOutcomesCsv(out) == evaluation.outcomes
 
 
 def _live(pid: int) -> bool:
@@ -199,7 +247,8 @@ def test_sigterm_ends_an_evaluation_with_its_worker_processes(tmp_path):
 
     demo = write_dataset(tmp_path / "demo.h5", [_trajectory(_descent())])
     command = [sys.executable, "-m", "mimictouch_drake.cli", "evaluate", "--policy", "openloop",
-               "--demo", str(demo), "--n", "8", "--processes", "2"]
+               "--demo", str(demo), "--n", "8", "--processes", "2", "--csv",
+               str(tmp_path / "outcomes.csv")]
     parent = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 90
     workers = set()

@@ -119,8 +119,9 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     add_scenario_arguments(ev)
     ev.add_argument("--policy", required=True, choices=["knn", "openloop", "scripted"])
     _add_policy_arguments(ev)
-    ev.add_argument("--csv", default="rollouts.csv",
-                    help="file for the outcome of every rollout (default rollouts.csv)")
+    ev.add_argument("--csv", required=True,
+                    help="file for the outcome of every rollout, written as each finishes; "
+                         "rerunning the same evaluation onto it runs only the missing seeds")
     ev.add_argument("--replays", metavar="DIR",
                     help="write Meshcat replays of one success and one failure into DIR")
     add_json_argument(ev)

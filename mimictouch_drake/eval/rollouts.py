@@ -16,10 +16,12 @@ from __future__ import annotations
 import copy
 import csv
 import io
+import json
 import math
 import multiprocessing
 import os
 import time
+import typing
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -30,6 +32,7 @@ from mimictouch_drake.world import FIXTURES
 from mimictouch_drake.policies.factory import MakePolicy, PolicySpec
 from mimictouch_drake.scenario import Scenario
 
+RUN_FORMAT = "mimictouch_drake.rollouts"  # the .run.json beside an outcomes CSV
 Z_95 = 1.959963984540054  # the standard normal's 97.5% quantile
 
 
@@ -157,12 +160,89 @@ class Evaluation:
                 "ci_low": low, "ci_high": high, "wall_time_s": self.wall_time_s}
 
     def csv_text(self) -> str:
-        out = io.StringIO()
-        writer = csv.DictWriter(out, fieldnames=[f.name for f in fields(RolloutOutcome)])
-        writer.writeheader()
-        for o in self.outcomes:
-            writer.writerow({**asdict(o), "serials": " ".join(map(str, o.serials))})
-        return out.getvalue()
+        return OutcomesCsv(self.outcomes)
+
+
+def OutcomesCsv(outcomes: list[RolloutOutcome]) -> str:
+    """The outcomes as CSV text, one row per rollout (serials space-separated)."""
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=[f.name for f in fields(RolloutOutcome)])
+    writer.writeheader()
+    for o in outcomes:
+        writer.writerow({**asdict(o), "serials": " ".join(map(str, o.serials))})
+    return out.getvalue()
+
+
+def ReadOutcomesCsv(path: str | Path) -> list[RolloutOutcome]:
+    """The outcomes of a CSV that `OutcomesCsv` wrote; a malformed file is an error naming it."""
+    path = Path(path)
+    kinds = typing.get_type_hints(RolloutOutcome)
+    outcomes = []
+    try:
+        with open(path, newline="") as f:
+            for line, row in enumerate(csv.DictReader(f), start=2):
+                values = {}
+                for name, kind in kinds.items():
+                    text = row.get(name)
+                    if text is None:
+                        raise ValueError(f"line {line}: no '{name}' column")
+                    if kind is bool:
+                        if text not in ("True", "False"):
+                            raise ValueError(f"line {line}: {name}: expected True or False, "
+                                             f"got {text!r}")
+                        values[name] = text == "True"
+                    elif name == "serials":
+                        values[name] = tuple(int(x) for x in text.split())
+                    else:
+                        values[name] = kind(text)
+                outcomes.append(RolloutOutcome(**values))
+    except (ValueError, TypeError) as e:
+        raise ValueError(f"{path}: not a rollout outcomes file ({e})") from None
+    return outcomes
+
+
+def _Fingerprint(path: Path) -> list:
+    """[size, mtime] of a file; of a directory, those of the files in it, by name."""
+    if path.is_file():
+        stat = path.stat()
+        return [stat.st_size, stat.st_mtime_ns]
+    return [[p.name, *_Fingerprint(p)] for p in sorted(path.iterdir()) if p.is_file()]
+
+
+def _RunIdentity(scenario: Scenario, spec: PolicySpec) -> dict:
+    """What must match for a run's finished rollouts to be reused: the scenario, the policy, and
+    the files the policy reads (a rebuilt library or retrained encoders make another run)."""
+    policy = asdict(spec)
+    files = {v: _Fingerprint(Path(v)) for v in policy.values()
+             if isinstance(v, str) and Path(v).exists()}
+    return {"format": RUN_FORMAT, "scenario": yaml_dump_typed(scenario), "policy": policy,
+            "files": files}
+
+
+def _Journal(csv_path: Path) -> Path:
+    """The file beside the CSV that names the run its rows belong to."""
+    return csv_path.with_name(csv_path.name + ".run.json")
+
+
+def _ResumeFrom(csv_path: Path, identity: dict, seeds: range) -> dict[int, RolloutOutcome]:
+    """The finished rollouts of this run already in `csv_path` (by seed); {} for a new file.
+    A file that belongs to another run (or to none) is refused, never overwritten."""
+    if not csv_path.exists():
+        return {}
+    journal = _Journal(csv_path)
+    if not journal.exists():
+        raise ValueError(f"{csv_path} exists and was not written by an evaluation of this "
+                         "policy and scenario; give another --csv, or remove it")
+    try:
+        saved = json.loads(journal.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ValueError(f"{journal}: unreadable ({e}); remove it and {csv_path}") from None
+    json_identity = json.loads(json.dumps(identity))
+    different = sorted(k for k in json_identity if saved.get(k) != json_identity[k])
+    if different:
+        raise ValueError(f"{csv_path} holds the rollouts of another run (its {', '.join(different)} "
+                         "differ); give another --csv, or remove it and its .run.json")
+    return {o.seed: o for o in ReadOutcomesCsv(csv_path) if o.seed in seeds}
 
 
 def _write_replay(scenario: Scenario, spec: PolicySpec, seed: int, path: Path) -> None:
@@ -177,11 +257,16 @@ def _write_replay(scenario: Scenario, spec: PolicySpec, seed: int, path: Path) -
 
 
 def Evaluate(scenario: Scenario, spec: PolicySpec, *, n: int, seed: int,
-             processes: int | None = None, csv_path=None, replays_dir=None,
-             progress: bool = True) -> Evaluation:
+             processes: int | None = None, csv_path: str | Path | None = None,
+             replays_dir: str | Path | None = None, progress: bool = True) -> Evaluation:
     """Runs rollouts with seeds seed .. seed + n - 1 in `processes` worker processes (default:
-    one per core, at most n; 1 runs them here, serially). Writes the outcomes to `csv_path` and
-    replays of the first success and the first failure into `replays_dir` when given."""
+    one per core, at most n; 1 runs them here, serially). Writes replays of the first success
+    and the first failure into `replays_dir` when given.
+
+    With `csv_path`, the outcomes are written there (atomically) as each rollout finishes, with
+    a `.run.json` beside it naming the run, so an interrupted evaluation loses nothing: run it
+    again with the same scenario and policy and only the missing seeds are run. A CSV that
+    belongs to another run, or to none, is an error, never overwritten."""
     from tqdm import tqdm
 
     spec.validate()
@@ -189,29 +274,44 @@ def Evaluate(scenario: Scenario, spec: PolicySpec, *, n: int, seed: int,
         raise ValueError(f"n: the number of rollouts must be > 0, got {n}")
     if seed < 0:
         raise ValueError(f"seed: must be >= 0, got {seed}")
-    processes = min(n, processes or os.cpu_count() or 1)
-    if processes < 1:
+    if processes is not None and processes < 1:
         raise ValueError(f"processes: must be >= 1, got {processes}")
     scenario.validate()
     seeds = range(seed, seed + n)
-    start = time.perf_counter()
-    bar = tqdm(total=n, desc=f"rollouts {spec.kind}", unit="rollout", disable=not progress)
-    outcomes = []
-    if processes == 1:
-        for s in seeds:
-            outcomes.append(RunRollout(scenario, spec, s))
-            bar.update(1)
-    else:
-        text = yaml_dump_typed(scenario)
-        context = multiprocessing.get_context("spawn")
-        with context.Pool(processes, initializer=_worker_init) as pool:
-            for outcome in pool.imap(_worker_rollout, [(text, spec, s) for s in seeds]):
-                outcomes.append(outcome)
-                bar.update(1)
-    bar.close()
-    evaluation = Evaluation(outcomes, time.perf_counter() - start)
+    done: dict[int, RolloutOutcome] = {}
     if csv_path is not None:
-        WriteAtomically(Path(csv_path), evaluation.csv_text().encode())
+        csv_path = Path(csv_path)
+        identity = _RunIdentity(scenario, spec)
+        done = _ResumeFrom(csv_path, identity, seeds)
+        WriteAtomically(_Journal(csv_path), json.dumps(identity, indent=1).encode())
+    todo = [s for s in seeds if s not in done]
+    processes = min(len(todo) or 1, processes or os.cpu_count() or 1)
+    start = time.perf_counter()
+    bar = tqdm(total=n, initial=n - len(todo), desc=f"rollouts {spec.kind}", unit="rollout",
+               disable=not progress)
+
+    def finished(outcome: RolloutOutcome) -> None:
+        done[outcome.seed] = outcome
+        if csv_path is not None:
+            WriteAtomically(csv_path, OutcomesCsv(sorted(done.values(), key=lambda o: o.seed))
+                            .encode())
+        bar.update(1)
+
+    try:
+        if processes == 1:
+            for s in todo:
+                finished(RunRollout(scenario, spec, s))
+        elif todo:
+            text = yaml_dump_typed(scenario)
+            context = multiprocessing.get_context("spawn")
+            with context.Pool(processes, initializer=_worker_init) as pool:
+                for outcome in pool.imap_unordered(_worker_rollout,
+                                                   [(text, spec, s) for s in todo]):
+                    finished(outcome)
+    finally:
+        bar.close()
+    outcomes = [done[s] for s in seeds]
+    evaluation = Evaluation(outcomes, time.perf_counter() - start)
     if replays_dir is not None:
         for label, wanted in (("success", True), ("failure", False)):
             chosen = next((o for o in outcomes if o.success == wanted), None)
