@@ -92,17 +92,17 @@ def encoders():
     return Encoders.random(profile="cpu", seed=0)
 
 
-def _trajectory(rng, T, seed):
+def _trajectory(rng, T, seed, rate_hz=15.0, size=(240, 320)):
     X = _poses(T, rng)
     X[:, :3, 3] = [0.5, 0.0, 0.3] - np.outer(np.arange(T), [0, 0, 0.002])
     X[:, :3, :3] = X[0, :3, :3]
     action = np.zeros((T, 6))
     action[:-1, :3] = np.diff(X[:, :3, 3], axis=0)
-    return Trajectory(time=np.arange(T) / 15.0, X_WE=X,
-                      tactile=rng.integers(0, 256, (T, 240, 320, 3), dtype=np.uint8),
+    return Trajectory(time=np.arange(T) / rate_hz, X_WE=X,
+                      tactile=rng.integers(0, 256, (T, *size, 3), dtype=np.uint8),
                       audio=rng.normal(0, 0.05, (T, 22050)).astype(np.float32), action=action,
                       serial=np.arange(T), phase=np.zeros(T, np.int8), source="human",
-                      outcome="success", scenario="Default", seed=seed)
+                      outcome="success", scenario="Default", seed=seed, rate_hz=rate_hz)
 
 
 @pytest.mark.slow
@@ -138,3 +138,22 @@ def test_library_of_other_encoders_is_refused(encoders):
     lib = _library(dim=encoders.tactile_dim, identity="random-cpu-7")
     with pytest.raises(ValueError, match="random-cpu-7.*random-cpu-0"):
         MakeKnnPolicy(lib, encoders)
+
+
+def test_a_library_holds_one_rate_and_a_policy_of_another_rate_refuses_it(encoders, tmp_path):
+    """A 5 Hz teleoperation action is a third of a second's motion: replayed at 15 Hz it would
+    run three times as fast. Mixed rates are refused naming the trajectories, a dataset at
+    another rate than asked for is refused, and the rate survives the file."""
+    rng = np.random.default_rng(5)
+    fast = [_trajectory(rng, 3, seed, size=(24, 32)) for seed in range(2)]
+    slow = [_trajectory(rng, 3, seed, rate_hz=5.0, size=(24, 32)) for seed in range(2, 4)]
+    with pytest.raises(ValueError, match=r"different rates \(5 Hz: trajectories \[2, 3\]; "
+                                         r"15 Hz: trajectories \[0, 1\]\)"):
+        DemoLibrary.build(fast + slow, encoders, k=1)
+    with pytest.raises(ValueError, match="5 Hz, the library is for a 15 Hz policy"):
+        DemoLibrary.build(slow, encoders, k=1, trajectory_ids=[2, 3], rate_hz=15.0)
+    library = DemoLibrary.load(DemoLibrary.build(slow, encoders, k=1).save(tmp_path / "l.npz"))
+    assert library.rate_hz == 5.0 and DemoLibrary.build(fast, encoders, k=1).rate_hz == 15.0
+    with pytest.raises(ValueError, match="5 Hz demonstrations.*policy runs at 15 Hz"):
+        KnnPolicy(library, rate=15.0)
+    assert KnnPolicy(library, rate=5.0).GetOutputPort("action").size() == 6

@@ -45,18 +45,18 @@ def test_noise_has_the_papers_scales():
     assert loud.min() == 0 and loud.max() == 255
 
 
-def _trajectory(rng, T, seed, size=(24, 32), outcome="success"):
+def _trajectory(rng, T, seed, size=(24, 32), outcome="success", rate_hz=15.0):
     p = [0.5, 0.0, 0.3] + np.cumsum(rng.normal(0, 0.003, (T, 3)), axis=0)
     X = np.tile(np.eye(4), (T, 1, 1))
     X[:, :3, :3] = np.diag([1.0, -1.0, -1.0])
     X[:, :3, 3] = p
     action = np.zeros((T, 6))
     action[:-1, :3] = np.diff(p, axis=0)
-    return Trajectory(time=np.arange(T) / 15.0, X_WE=X,
+    return Trajectory(time=np.arange(T) / rate_hz, X_WE=X,
                       tactile=rng.integers(0, 256, (T, *size, 3), dtype=np.uint8),
                       audio=rng.normal(0, 0.1, (T, 22050)).astype(np.float32), action=action,
                       serial=np.arange(T), phase=np.zeros(T, np.int8), source="human",
-                      outcome=outcome, scenario="Default", seed=seed)
+                      outcome=outcome, scenario="Default", seed=seed, rate_hz=rate_hz)
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +116,14 @@ def test_build_library_and_offline_eval_commands(demos, tmp_path, capsys):
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert (report["keys"], report["trajectories"]) == (10, 2)  # the failure is left out
     assert report["k"] in (1, 2) and set(report["validation_mse"]) == {"1", "2"}
+    assert report["rate_hz"] == 15.0
     assert DemoLibrary.load(out).encoders_identity == "random-cpu-0"
+    # A 5 Hz (teleoperation) dataset is refused for the 15 Hz policy, and nothing is written.
+    write_dataset(tmp_path / "slow.h5", [_trajectory(rng, 4, 8, rate_hz=5.0)])
+    assert main(["build-library", "--dataset", str(tmp_path / "slow.h5"), "--encoders",
+                 "random-cpu-0", "--out", str(tmp_path / "slow.npz")]) == 1
+    assert "5 Hz, the library is for a 15 Hz policy" in capsys.readouterr().err
+    assert not (tmp_path / "slow.npz").exists()
 
     assert main(["offline-eval", "--library", str(out), "--test", str(tmp_path / "test.h5"),
                  "--ablation", "--json"]) == 0

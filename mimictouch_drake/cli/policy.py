@@ -38,9 +38,11 @@ def _build_library(args) -> int:
     ids, trajectories, total = read_successful(args.dataset)
     encoders = LoadEncoders(args.encoders)
     library = DemoLibrary.build(trajectories, encoders, k=args.k, weights=args.weights,
-                                trajectory_ids=ids, progress=True, search=args.search)
+                                trajectory_ids=ids, rate_hz=args.rate, progress=True,
+                                search=args.search)
     library.save(args.out)
     report = {"keys": len(library), "trajectories": library.num_trajectories, "k": library.k,
+              "rate_hz": library.rate_hz,
               "validation_mse": {str(k): v for k, v in library.validation_mse.items()},
               "weights": library.weights.tolist(), "encoders": library.encoders_identity,
               "dims": library.dims, "out": str(args.out)}
@@ -102,6 +104,9 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     lib.add_argument("--weights", type=_weights, default=[1.0, 1.0, 1.0],
                      help="weights of the tactile, audio and pose distances (default 1,1,1; "
                           "0 removes an input)")
+    lib.add_argument("--rate", type=float, default=15.0,
+                     help="the rate of the policy the library is for, Hz (controller.policy_rate, "
+                          "default 15): trajectories at another rate are refused")
     lib.add_argument("--search", choices=SEARCH_METHODS, default="auto",
                      help="nearest-neighbour search (both exact; default auto: numpy up to 256 "
                           "keys, faiss above)")

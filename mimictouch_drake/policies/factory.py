@@ -103,4 +103,4 @@ def MakePolicy(spec: PolicySpec, scenario: Scenario) -> System | None:
     library, encoders = _loaded[key]
     if spec.weights is not None:
         library = library.with_weights(spec.weights)
-    return MakeKnnPolicy(library, encoders)
+    return MakeKnnPolicy(library, encoders, rate=scenario.controller.policy_rate)

@@ -2,9 +2,9 @@
 
 It holds a format string, the schema version, the normalized keys, the normalization (scales,
 R_ref, s_p, s_r), the projections of the faiss search, the actions, trajectory ids, serial numbers,
-k, the k choices with their validation MSE, the weights and the identity of the encoders the keys
-were made with. Reading validates every field (presence, shape, finiteness) and names the file and
-the field that is wrong.
+k, the k choices with their validation MSE, the weights, the demonstrations' rate and the identity
+of the encoders the keys were made with. Reading validates every field (presence, shape,
+finiteness) and names the file and the field that is wrong.
 """
 
 from __future__ import annotations
@@ -22,9 +22,9 @@ from mimictouch_drake.policies.knn.search import Projection
 from mimictouch_drake.policies.knn.keys import MODALITIES, POSE_SIZE
 
 FORMAT = "mimictouch_drake.demo_library"
-SCHEMA_VERSION = 2  # 2: the pose key's rotation is the tilt (no twist)
+SCHEMA_VERSION = 3  # 2: the pose key's rotation is the tilt (no twist); 3: the demos' rate
 _META_FIELDS = ("k", "k_choices", "validation_mse", "weights", "encoders_identity", "scales",
-                "scales_exact", "search")
+                "scales_exact", "search", "rate_hz")
 
 
 def write_library_file(library, path) -> Path:
@@ -33,7 +33,8 @@ def write_library_file(library, path) -> Path:
             "k_choices": list(library.k_choices),
             "validation_mse": {str(c): v for c, v in library.validation_mse.items()},
             "weights": library.weights.tolist(), "encoders_identity": library.encoders_identity,
-            "scales": library.scales, "scales_exact": library.scales_exact, "search": library.search}
+            "scales": library.scales, "scales_exact": library.scales_exact, "search": library.search,
+            "rate_hz": library.rate_hz}
     arrays = {"meta": np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
               "R_ref": library.R_ref, "pose_part_scales": library.pose_part_scales,
               "actions": library.actions, "trajectory_ids": library.trajectory_ids,
@@ -109,6 +110,6 @@ def read_library_file(path) -> dict:
                     k=meta["k"], k_choices=meta["k_choices"],
                     validation_mse={int(c): float(v) for c, v in meta["validation_mse"].items()},
                     weights=meta["weights"], encoders_identity=meta["encoders_identity"],
-                    search=meta["search"])
+                    rate_hz=float(meta["rate_hz"]), search=meta["search"])
     except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise ValueError(f"{path}: meta: {e}") from None

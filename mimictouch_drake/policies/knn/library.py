@@ -31,6 +31,7 @@ identity of the encoders the keys were made with).
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -58,8 +59,11 @@ class DemoLibrary:
 
     def __init__(self, *, keys: dict, scales: dict, R_ref, pose_part_scales, projections: dict,
                  actions, trajectory_ids, serials, k: int, k_choices, validation_mse, weights,
-                 encoders_identity: str, scales_exact: dict, search: str = "auto",
-                 faiss_search: FaissSearch | None = None):
+                 encoders_identity: str, scales_exact: dict, rate_hz: float,
+                 search: str = "auto", faiss_search: FaissSearch | None = None):
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz: the demonstrations' rate must be > 0 Hz, got {rate_hz}")
+        self.rate_hz = float(rate_hz)
         self._keys = {m: np.ascontiguousarray(keys[m], dtype=np.float32) for m in MODALITIES}
         self.scales = scales
         self.scales_exact = scales_exact
@@ -90,10 +94,11 @@ class DemoLibrary:
     @classmethod
     def from_keys(cls, *, tactile, audio, X_WE, actions, trajectory_ids, serials,
                   k=DEFAULT_K_CHOICES, weights=(1.0, 1.0, 1.0), encoders_identity: str = "",
-                  search: str = "auto", search_rank: int = 32, exact_limit: int = 4096,
+                  rate_hz: float = 15.0, search: str = "auto", search_rank: int = 32, exact_limit: int = 4096,
                   seed: int = 0) -> "DemoLibrary":
         """A library from (N, tactile_dim) and (N, audio_dim) embeddings, (N, 4, 4) poses, (N, 6)
-        actions, (N,) trajectory ids and serial numbers. `k` is one k or a list to choose from by
+        actions, (N,) trajectory ids and serial numbers, from demonstrations at `rate_hz` (each
+        action is the motion of one 1/rate_hz step). `k` is one k or a list to choose from by
         validation MSE.
 
         `search_rank` is the rank of the faiss search's projections (`search.py`); any rank
@@ -140,7 +145,7 @@ class DemoLibrary:
                           "actions"][0], trajectory_ids=fields["trajectory_ids"][0],
                       serials=fields["serials"][0], k=k_choices[0], k_choices=k_choices,
                       validation_mse={}, weights=weights, encoders_identity=encoders_identity,
-                      search=search)
+                      rate_hz=rate_hz, search=search)
         if len(k_choices) > 1:
             library.validation_mse = leave_one_trajectory_out_mse(
                 {m: library._keys[m] for m, _ in library._active}, dict(library._active),
@@ -150,16 +155,34 @@ class DemoLibrary:
 
     @classmethod
     def build(cls, trajectories, encoders, *, k=DEFAULT_K_CHOICES, weights=(1.0, 1.0, 1.0),
-              trajectory_ids=None, progress: bool = False, **options) -> "DemoLibrary":
+              trajectory_ids=None, rate_hz: float | None = None, progress: bool = False,
+              **options) -> "DemoLibrary":
         """A library from `mimictouch_drake.data.dataset.Trajectory`s, embedding each sample's tactile
         frame and audio window with `encoders` (`Encoders.embed_tactile` / `embed_audio`).
-        `trajectory_ids` (default 0, 1, ...) names each trajectory, e.g. its index in the dataset."""
+        `trajectory_ids` (default 0, 1, ...) names each trajectory, e.g. its index in the dataset.
+        All trajectories must have the same rate (the library's `rate_hz`; given, the rate they
+        must have): an action is the motion of one step, so mixing rates would mix step lengths."""
         trajectories = list(trajectories)
         if not trajectories:
             raise ValueError("build: no trajectories to build a library from")
         ids = list(range(len(trajectories))) if trajectory_ids is None else list(trajectory_ids)
         if len(ids) != len(trajectories):
             raise ValueError(f"trajectory_ids: {len(ids)} ids for {len(trajectories)} trajectories")
+        by_rate: dict[float, list] = {}
+        for tid, traj in zip(ids, trajectories):
+            by_rate.setdefault(float(traj.rate_hz), []).append(tid)
+        if len(by_rate) > 1:
+            listed = "; ".join(f"{rate:g} Hz: trajectories {named[:8]}"
+                               + (" ..." if len(named) > 8 else "")
+                               for rate, named in sorted(by_rate.items()))
+            raise ValueError(f"build: the trajectories have different rates ({listed}); a library "
+                             "holds demonstrations of one rate")
+        (found,) = by_rate
+        if rate_hz is not None and abs(found - rate_hz) > 1e-9 * rate_hz:
+            raise ValueError(f"build: the trajectories are at {found:g} Hz, the library is for a "
+                             f"{rate_hz:g} Hz policy (each action is one step: replayed at "
+                             f"{rate_hz:g} Hz they would run {rate_hz / found:g} times as fast)")
+        rate_hz = found
         if progress:
             from tqdm import tqdm
 
@@ -176,7 +199,7 @@ class DemoLibrary:
         return cls.from_keys(tactile=joined["tactile"], audio=joined["audio"], X_WE=joined["X_WE"],
                              actions=joined["actions"], trajectory_ids=joined["ids"],
                              serials=joined["serials"], k=k, weights=weights,
-                             encoders_identity=encoders.identity, **options)
+                             encoders_identity=encoders.identity, rate_hz=rate_hz, **options)
 
     def with_weights(self, weights, k: int | None = None) -> "DemoLibrary":
         """The same keys with other weights (and k): for the modality ablation. Shares the arrays
@@ -187,8 +210,8 @@ class DemoLibrary:
                            trajectory_ids=self.trajectory_ids, serials=self.serials,
                            k=self.k if k is None else k, k_choices=self.k_choices,
                            validation_mse=self.validation_mse, weights=weights,
-                           encoders_identity=self.encoders_identity, search=self.search,
-                           faiss_search=self._faiss)
+                           encoders_identity=self.encoders_identity, rate_hz=self.rate_hz,
+                           search=self.search, faiss_search=self._faiss)
 
     # Properties ------------------------------------------------------------------------------
 
