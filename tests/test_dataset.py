@@ -322,3 +322,75 @@ def test_validate_names_the_field():
     t.action[-1, 0] = 1e-3
     with pytest.raises(DatasetError, match="last sample's action"):
         t.validate()
+
+
+def _flip_bytes_inside(path, dataset: str, n: int = 4096, seed: int = 0):
+    """Overwrites `n` bytes with random ones inside the stored data of `dataset` (as a bad disk
+    sector or a copy gone wrong would), not in the file's metadata."""
+    with h5py.File(path, "r") as f:
+        d = f[dataset]
+        info = d.id.get_chunk_info(d.id.get_num_chunks() // 2)
+        offset, size = info.byte_offset, info.size
+    n = min(n, size)
+    data = bytearray(path.read_bytes())
+    start = offset + (size - n) // 2
+    data[start:start + n] = np.random.default_rng(seed).integers(0, 256, n, np.uint8).tobytes()
+    path.write_bytes(bytes(data))
+
+
+def test_flipped_bytes_are_caught_by_the_checksums_naming_trajectory_and_field(tmp_path, capsys):
+    from mimictouch_drake.cli import main
+    from mimictouch_drake.data.dataset import verify_dataset
+
+    path = write_dataset(tmp_path / "d.h5", [make_traj(0), make_traj(1, duration=3.0)])
+    check = verify_dataset(path)
+    assert check["ok"] and not check["unprotected"] and check["trajectories"] == 2
+    assert main(["dataset", "info", str(path), "--verify"]) == 0
+    assert "every checksum matches" in capsys.readouterr().out
+
+    _flip_bytes_inside(path, "trajectories/000001/raw/audio")
+    assert dataset_info(path)["trajectories"] == 2  # metadata alone still reads
+    check = verify_dataset(path)
+    assert not check["ok"] and len(check["corrupt"]) == 1
+    assert check["corrupt"][0].startswith("trajectory 000001: raw/audio:")
+    assert main(["dataset", "info", str(path), "--verify"]) == 1
+    out = capsys.readouterr().out
+    assert "corrupt: trajectory 000001: raw/audio" in out and "do not use this file" in out
+    for load_raw in (True, False):  # the aligned windows are read from the raw audio too
+        with pytest.raises(DatasetError, match="trajectory 000001: raw(/|: )audio: unreadable"):
+            read_dataset(path, load_raw=load_raw)
+
+
+def test_a_killed_writer_leaves_the_old_file_and_the_next_write_removes_its_temporary(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    path = write_dataset(tmp_path / "d.h5", [make_traj(0)])
+    before = path.read_bytes()
+    # A writer appending a large trajectory, killed with SIGKILL while it writes.
+    script = ("import numpy as np, sys\n"
+              "sys.path.insert(0, sys.argv[2])\n"
+              "from test_dataset import make_traj\n"
+              "from mimictouch_drake.data.dataset import append_trajectories\n"
+              "while True:\n"
+              "    append_trajectories(sys.argv[1], [make_traj(1, duration=20.0, shape=(60, 80))])\n")
+    writer = subprocess.Popen([sys.executable, "-c", script, str(path),
+                               os.path.dirname(__file__)])
+    deadline = time.monotonic() + 60
+    while not list(tmp_path.glob(".d.h5.*.tmp")) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    writer.send_signal(signal.SIGKILL)
+    writer.wait()
+    left = list(tmp_path.glob(".d.h5.*.tmp"))
+    assert left, "the writer never started writing"
+    assert f".d.h5.{writer.pid}." in left[0].name
+    # The file is the old one, or the old one plus whole appends that finished before the kill.
+    kept = read_dataset(path)
+    assert kept[0].seed == 0 and all(t.seed == 1 for t in kept[1:])
+    assert len(kept) > 1 or path.read_bytes() == before
+    append_trajectories(path, [make_traj(2)])
+    assert not list(tmp_path.glob(".d.h5.*.tmp"))  # the dead writer's temporary is gone
+    assert read_dataset(path)[-1].seed == 2

@@ -49,14 +49,28 @@ def _ingest(args) -> int:
 
 
 def _dataset_info(args) -> int:
-    from mimictouch_drake.data.dataset import dataset_info
+    from mimictouch_drake.data.dataset import dataset_info, verify_dataset
 
     info = dataset_info(args.file)
     print(f"{args.file}: {info['trajectories']} trajectories, {info['samples']} samples at "
           f"{info['rate_hz']} Hz; audio windows of {info['audio_window_samples']} samples at "
           f"{info['audio_rate_hz']} Hz; sources {info['by_source']}; outcomes {info['by_outcome']}")
+    code = 0
+    if args.verify:
+        check = verify_dataset(args.file)
+        info["verify"] = check
+        for problem in check["corrupt"]:
+            print(f"  corrupt: {problem}")
+        if check["unprotected"]:
+            print(f"  {len(check['unprotected'])} arrays have no checksum (written before "
+                  f"checksums), e.g. {check['unprotected'][0]}: their bytes cannot be checked")
+        print(f"verify: {check['arrays']} arrays of {check['trajectories']} trajectories read "
+              f"({check['bytes'] / 1e6:.1f} MB): " + (
+                  "every checksum matches" if check["ok"] else
+                  f"{len(check['corrupt'])} corrupt; do not use this file"))
+        code = 0 if check["ok"] else 1
     print_json(args, info)
-    return 0
+    return code
 
 
 def add_commands(commands: argparse._SubParsersAction) -> None:
@@ -95,5 +109,7 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     data_commands = data.add_subparsers(dest="dataset_command", required=True)
     info = data_commands.add_parser("info", help="counts, rates and window size of a dataset")
     info.add_argument("file", help="dataset file (.h5)")
+    info.add_argument("--verify", action="store_true",
+                      help="also read every array, checking its checksum (exit 1 if one fails)")
     info.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
     info.set_defaults(run=_dataset_info)

@@ -59,3 +59,44 @@ def dataset_info(path: str | Path) -> dict:
             "audio_window_samples": _single_or_list(windows),
             "audio_rate_hz": _single_or_list(audio_rates),
             "by_source": dict(sorted(by_source.items())), "by_outcome": dict(sorted(by_outcome.items()))}
+
+
+def demo_seeds(path: str | Path, *, source: str, scenario: str) -> list[int]:
+    """The seeds of the `source` demos of `scenario` in the dataset (sorted; [] for no file)."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    seeds = []
+    with open_dataset(path) as f:
+        for name, g in sorted(f["trajectories"].items()):
+            where = f"{path}: trajectory {name}"
+            if read_attr(g, "source", where) == source and read_attr(g, "scenario", where) == scenario:
+                seeds.append(int(read_attr(g, "seed", where)))
+    return sorted(seeds)
+
+
+def verify_dataset(path: str | Path) -> dict:
+    """Reads every array of every trajectory, so that each checksum is checked (a dataset's whole
+    file, where reading a trajectory checks only what it loads). Returns the counts and the
+    problems: `corrupt` lists "trajectory NAME: field: what failed", `unprotected` the arrays
+    written without a checksum (by versions before checksums; their bytes cannot be checked)."""
+    import h5py
+
+    path = Path(path)
+    counts = {"trajectories": 0, "arrays": 0, "bytes": 0}
+    corrupt, unprotected = [], []
+    with open_dataset(path) as f:
+        for name, group in sorted(f["trajectories"].items()):
+            counts["trajectories"] += 1
+            arrays = []
+            group.visititems(lambda key, item: arrays.append((key, item))
+                             if isinstance(item, h5py.Dataset) else None)
+            for key, array in arrays:
+                counts["arrays"] += 1
+                if array.size and not array.fletcher32:
+                    unprotected.append(f"trajectory {name}: {key}")
+                try:
+                    counts["bytes"] += array[()].nbytes
+                except (OSError, ValueError, RuntimeError) as e:
+                    corrupt.append(f"trajectory {name}: {key}: {str(e).splitlines()[0]}")
+    return {**counts, "corrupt": corrupt, "unprotected": unprotected, "ok": not corrupt}

@@ -1,8 +1,17 @@
-"""Writing a dataset atomically, and appending to one without losing what it held."""
+"""Writing a dataset atomically, and appending to one without losing what it held.
+
+Every non-empty array is stored with HDF5's Fletcher-32 checksum filter, so a read of corrupted
+bytes fails (naming the trajectory and the field: `schema.read_array`) instead of returning them;
+`dataset_info.verify_dataset` reads everything to check a whole file. Files are written into a
+hidden temporary file beside the target (`.NAME.PID.*.tmp`) and renamed over it; a temporary file
+is removed when its write fails, and one left by a writer that was killed (its process gone) is
+removed by the next write beside it.
+"""
 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -17,25 +26,34 @@ from mimictouch_drake.data.schema import (AUDIO_INDEX, AUDIO_WINDOW_ATTR, FORMAT
 from mimictouch_drake.data.trajectory import Trajectory
 
 
+def _create(group: h5py.Group, name: str, data, **options) -> None:
+    """A dataset with the Fletcher-32 checksum (which needs chunks: HDF5 picks them unless given);
+    an empty array holds nothing to protect."""
+    data = np.asarray(data)
+    if data.size:
+        options["fletcher32"] = True
+    group.create_dataset(name, data=data, **options)
+
+
 def _write_trajectory(group: h5py.Group, traj: Trajectory) -> None:
-    group.create_dataset("time", data=traj.time)
-    group.create_dataset("X_WE", data=traj.X_WE)
+    _create(group, "time", data=traj.time)
+    _create(group, "X_WE", data=traj.X_WE)
     tactile_frame, audio_end = tactile_frames(traj), audio_ends(traj)
     if tactile_frame is None:
-        group.create_dataset("tactile", data=traj.tactile, chunks=(1,) + traj.tactile.shape[1:],
-                             compression="gzip", compression_opts=4, shuffle=True)
+        _create(group, "tactile", data=traj.tactile, chunks=(1,) + traj.tactile.shape[1:],
+                compression="gzip", compression_opts=4, shuffle=True)
     else:
-        group.create_dataset(TACTILE_INDEX, data=tactile_frame)
+        _create(group, TACTILE_INDEX, data=tactile_frame)
     if audio_end is None:
-        group.create_dataset("audio", data=traj.audio, chunks=(1, traj.audio.shape[1]),
-                             compression="lzf", shuffle=True)
+        _create(group, "audio", data=traj.audio, chunks=(1, traj.audio.shape[1]),
+                compression="lzf", shuffle=True)
     else:
-        group.create_dataset(AUDIO_INDEX, data=audio_end)
+        _create(group, AUDIO_INDEX, data=audio_end)
         group.attrs[AUDIO_WINDOW_ATTR] = np.int64(traj.audio.shape[1])
-    group.create_dataset("action", data=traj.action)
-    group.create_dataset("serial", data=traj.serial)
-    group.create_dataset("phase", data=traj.phase)
-    group.create_dataset("calibration", data=traj.calibration)
+    _create(group, "action", data=traj.action)
+    _create(group, "serial", data=traj.serial)
+    _create(group, "phase", data=traj.phase)
+    _create(group, "calibration", data=traj.calibration)
     group.attrs["source"] = traj.source
     group.attrs["outcome"] = traj.outcome
     group.attrs["scenario"] = traj.scenario
@@ -45,16 +63,16 @@ def _write_trajectory(group: h5py.Group, traj: Trajectory) -> None:
     if traj.raw is not None:
         raw = group.create_group("raw")
         r = traj.raw
-        raw.create_dataset("pose_times", data=np.asarray(r.pose_times, np.float64))
-        raw.create_dataset("poses", data=np.asarray(r.poses, np.float64))
-        raw.create_dataset("tactile_times", data=np.asarray(r.tactile_times, np.float64))
+        _create(raw, "pose_times", data=np.asarray(r.pose_times, np.float64))
+        _create(raw, "poses", data=np.asarray(r.poses, np.float64))
+        _create(raw, "tactile_times", data=np.asarray(r.tactile_times, np.float64))
         images = r.tactile_images
-        raw.create_dataset("tactile_images", data=images,
-                           chunks=(1,) + images.shape[1:] if len(images) else None,
-                           compression="gzip", compression_opts=4, shuffle=True)
-        raw.create_dataset("audio", data=np.asarray(r.audio, np.float32),
-                           chunks=(min(len(r.audio), 1 << 16),) if len(r.audio) else None,
-                           compression="lzf", shuffle=True)
+        _create(raw, "tactile_images", data=images,
+                chunks=(1,) + images.shape[1:] if len(images) else None,
+                compression="gzip", compression_opts=4, shuffle=True)
+        _create(raw, "audio", data=np.asarray(r.audio, np.float32),
+                chunks=(min(len(r.audio), 1 << 16),) if len(r.audio) else None,
+                compression="lzf", shuffle=True)
         raw.attrs["audio_rate"] = np.float64(r.audio_rate)
         raw.attrs["audio_start_time"] = np.float64(r.audio_start_time)
 
@@ -69,9 +87,34 @@ def _validated(trajectories, what: str) -> list[Trajectory]:
     return trajectories
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def remove_stale_temporaries(path: Path) -> list[Path]:
+    """Removes the temporary files that writers of `path` left when they were killed (their
+    process is gone); returns them."""
+    pattern = re.compile(rf"^\.{re.escape(path.name)}\.(\d+)\..*\.tmp$")
+    removed = []
+    for candidate in path.parent.glob(f".{path.name}.*.tmp"):
+        match = pattern.match(candidate.name)
+        if match and not _alive(int(match.group(1))):
+            candidate.unlink(missing_ok=True)
+            removed.append(candidate)
+    return removed
+
+
 def _temporary_beside(path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    remove_stale_temporaries(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.",
+                               suffix=".tmp")
     os.close(fd)
     return Path(tmp)
 

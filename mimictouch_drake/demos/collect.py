@@ -11,10 +11,11 @@ from __future__ import annotations
 import copy
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from tqdm import tqdm
 
-from mimictouch_drake.data.dataset import append_trajectories
+from mimictouch_drake.data.dataset import append_trajectories, demo_seeds
 from mimictouch_drake.demos.human.recording import (HumanDemoConfig, collect_human_demo,
                                                     process_human_demo)
 from mimictouch_drake.demos.teleop import OPERATORS, CollectTeleopDemo, DemoResult
@@ -75,42 +76,63 @@ def Collect(source: str, scenario: Scenario, *, scenario_name: str, n: int, seed
             human: HumanDemoConfig | None = None, usable_only: bool = False,
             progress: bool = True) -> CollectionReport:
     """Runs `n` demos from `source` (seeds seed, seed + 1, ...), appends the trajectories to
-    the dataset `out` every `flush_every` demos (an interruption keeps what was appended; each
-    append rewrites the file, so appending every demo would cost quadratic time), and counts.
-    `reset_time` (s per attempt) defaults to the source's RESET_TIME_S."""
+    the dataset `out` every `flush_every` demos (each append rewrites the file, so appending every
+    demo would cost quadratic time) and when the run ends, by an error or Ctrl-C too: no
+    finished demo is lost. Counts. `reset_time` (s per attempt) defaults to the source's
+    RESET_TIME_S.
+
+    `out` is checked before anything is simulated: an existing file must be a dataset, and must
+    not hold `source` demos of `scenario_name` with the seeds asked for (the same seed gives the
+    same demo: a second copy would leak into the library's leave-one-trajectory-out choice of k);
+    the error says which seed to continue from."""
     if source not in SOURCES:
         raise ValueError(f"source: expected one of {list(SOURCES)}, got '{source}'")
     reset_time = RESET_TIME_S[source] if reset_time is None else float(reset_time)
     if n <= 0 or not reset_time >= 0:
         raise ValueError(f"n must be > 0 and reset_time >= 0 s, got n={n}, reset_time={reset_time}")
+    attempts = 3 * n if usable_only else n
+    if out is not None:
+        _CheckOutput(Path(out), source, scenario_name, range(seed, seed + attempts))
     report = CollectionReport(reset_time_s=reset_time)
     pending = []
     start = time.perf_counter()
-    attempts = 3 * n if usable_only else n
     bar = tqdm(total=n, desc=f"collect {source}", unit="demo", disable=not progress)
-    for k in range(attempts):
-        if usable_only and report.usable == n:
-            break
-        demo = _collect_one(source, copy.deepcopy(scenario), scenario_name, seed + k,
-                            human or HumanDemoConfig())
-        report.n += 1
-        report.successes += demo.success
-        report.usable += demo.usable
-        report.demo_time_s += demo.sim_time_s
-        report.sim_time_s += demo.sim_time_s + reset_time
-        outcome = demo.trajectory.outcome
-        report.outcomes[outcome] = report.outcomes.get(outcome, 0) + 1
-        bar.update(1 if demo.usable or not usable_only else 0)
-        if demo.usable or not usable_only:
-            pending.append(demo.trajectory)
-        if out is not None and pending and len(pending) >= flush_every:
-            append_trajectories(out, pending)
-            pending = []
-    if out is not None and pending:
-        append_trajectories(out, pending)
-    bar.close()
+    try:
+        for k in range(attempts):
+            if usable_only and report.usable == n:
+                break
+            demo = _collect_one(source, copy.deepcopy(scenario), scenario_name, seed + k,
+                                human or HumanDemoConfig())
+            report.n += 1
+            report.successes += demo.success
+            report.usable += demo.usable
+            report.demo_time_s += demo.sim_time_s
+            report.sim_time_s += demo.sim_time_s + reset_time
+            outcome = demo.trajectory.outcome
+            report.outcomes[outcome] = report.outcomes.get(outcome, 0) + 1
+            bar.update(1 if demo.usable or not usable_only else 0)
+            if demo.usable or not usable_only:
+                pending.append(demo.trajectory)
+            if out is not None and len(pending) >= flush_every:
+                append_trajectories(out, pending)
+                pending = []
+    finally:
+        bar.close()
+        if out is not None and pending:
+            append_trajectories(out, pending)  # what finished, even on Ctrl-C
     report.wall_time_s = time.perf_counter() - start
     return report
+
+
+def _CheckOutput(out: Path, source: str, scenario_name: str, seeds: range) -> None:
+    """Fails before any simulation when `out` is not a dataset or already holds these demos."""
+    taken = demo_seeds(out, source=source, scenario=scenario_name)  # DatasetError if not one
+    clash = sorted(set(taken) & set(seeds))
+    if clash:
+        shown = ", ".join(map(str, clash[:6])) + (" ..." if len(clash) > 6 else "")
+        raise ValueError(f"{out}: already holds {source} demos of {scenario_name} with seeds "
+                         f"{shown} ({len(clash)} of those asked for); the same seed gives the "
+                         f"same demo again: collect with --seed {max(taken) + 1} to add new ones")
 
 
 # The paper's sets (section 3.2, 4.2): 100 trajectories of mixed quality for representation
