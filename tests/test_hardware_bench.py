@@ -136,3 +136,45 @@ def test_sim_driver_command_publishes_status(capsys):
     # One status every 5 ms of the 0.2 s (the status period), all seen on the bus.
     assert 40 <= report["status_messages"] <= 42
     assert report["commands_applied"] == 0
+
+
+@pytest.mark.slow
+def test_the_wall_clock_path_runs_the_insertion_and_the_driver_drops_a_late_command(
+        scenario_file):
+    """The hardware station's default clock, `wall` (the real driver compares command stamps
+    with its own clock: the reason PandaCommandGuard stamps them itself), end to end in one
+    process on memq://: the scripted insertion succeeds through it, no fresh command expires,
+    and a command stamped 0.5 s ago is dropped by the driver's expiry (the arm holds still).
+    The bench runs the simulation as fast as this machine allows, below real time on a loaded
+    one, so the watchdog is given 2 s instead of 20 ms: on the wall clock the status of a slow
+    simulation ages as a late driver's would."""
+    from mimictouch_drake.hardware.lcm_bus import NowMicros
+
+    scenario = LoadScenario(filename=scenario_file, scenario_name="Default",
+                            scenario_text="{hardware: {panda: {status_timeout: 2.0}}}")
+    bench = BenchEpisode(scenario, clock="wall")
+    assert bench.scenario.hardware.panda.clock == "wall"
+    bench.Initialize()
+    q = _run(bench, 26)
+    assert bench.outcome().success
+    driver = bench.sim_driver.GetSubsystemByName("sim_panda_driver")
+    counts = driver.GetOutputPort("counts")
+    applied, expired = counts.Eval(driver.GetMyContextFromRoot(bench.context))
+    assert expired == 0 and applied > 0.9 * (26 / 15.0) / 0.0025
+
+    # The controller stops sending (the guard holds its last command), then a late command for
+    # a far-away configuration arrives: the driver must not apply it.
+    lcm = bench.diagram.get_lcm()
+    stale = PandaPositionCommand(q[-1] + 0.3, utime=NowMicros("wall", None) - 500_000)
+    lcm.Publish("PANDA_COMMAND", stale.encode())
+    lcm.HandleSubscriptions(0)
+    t = bench.context.get_time()
+    driver_context = driver.GetMyContextFromRoot(bench.context)
+    before = counts.Eval(driver_context).copy()
+    # Step the driver alone on the stale message: one tick of the sim driver's update.
+    bench.simulator.AdvanceTo(t + 0.0025)
+    after = counts.Eval(driver_context)
+    assert after[1] >= before[1] + 1, "the late command was not dropped"
+    plant_context = bench.plant.GetMyContextFromRoot(bench.context)
+    arm = bench.plant.GetModelInstanceByName("panda")
+    assert np.max(np.abs(bench.plant.GetPositions(plant_context, arm) - q[-1])) < 0.02

@@ -24,10 +24,13 @@ from mimictouch_drake.simulation import ConnectStationAndController, EpisodeResu
 from mimictouch_drake.station import MakeStation
 
 
-def BenchScenario(scenario: Scenario) -> Scenario:
-    """The scenario as the in-process bench runs it: one diagram, one clock (the simulation's)."""
+def BenchScenario(scenario: Scenario, *, clock: str = "simulation") -> Scenario:
+    """The scenario as the in-process bench runs it: one diagram on `memq://`, both ends of the
+    protocol stamping and ageing messages on one `clock`: the simulation's (the default: the
+    episode runs as fast as it can), or the wall clock, as the hardware station and the real
+    driver do (commands older than `expire_sec` by the wall clock are then dropped)."""
     scenario = copy.deepcopy(scenario)
-    scenario.hardware.panda.clock = "simulation"
+    scenario.hardware.panda.clock = clock
     scenario.hardware.lcm_url = "memq://"
     scenario.validate()
     return scenario
@@ -35,12 +38,13 @@ def BenchScenario(scenario: Scenario) -> Scenario:
 
 class BenchDiagram(Diagram):
     """The sim driver, the hardware station and the controller in one diagram on `memq://`, for
-    `BenchScenario(scenario)` (with the simulation clock). Subsystems: "sim_driver" (with the
-    simulated "station" inside), "station" (the hardware one), "controller", "gripper_command"."""
+    `BenchScenario(scenario, clock=clock)`. Subsystems: "sim_driver" (with the simulated "station"
+    inside), "station" (the hardware one), "controller", "gripper_command"."""
 
-    def __init__(self, scenario: Scenario, *, policy: System | None = None):
+    def __init__(self, scenario: Scenario, *, policy: System | None = None,
+                 clock: str = "simulation"):
         super().__init__()
-        scenario = BenchScenario(scenario)
+        scenario = BenchScenario(scenario, clock=clock)
         self._lcm = MakeLcm("memq://")
         self._frames = FrameQueue()
         self._audio = AudioQueue(scenario.microphone.sample_rate)
@@ -74,8 +78,9 @@ class BenchEpisode(InsertionEpisode):
     """An insertion episode through the bench: the controller drives the hardware station, whose
     LCM messages drive the simulated station; judged on the simulated plant, as InsertionEpisode."""
 
-    def __init__(self, scenario: Scenario, *, policy: System | None = None):
-        super().__init__(BenchScenario(scenario), policy=policy)
+    def __init__(self, scenario: Scenario, *, policy: System | None = None,
+                 clock: str = "simulation"):
+        super().__init__(BenchScenario(scenario, clock=clock), policy=policy)
         self.sim_driver = self.diagram.GetSubsystemByName("sim_driver")
         self.sim_station = self.sim_driver.GetSubsystemByName("station")
         self.station = self.diagram.GetSubsystemByName("station")
@@ -84,7 +89,8 @@ class BenchEpisode(InsertionEpisode):
     def _MakeDiagram(self, *, policy: System | None, meshcat: None, log_sensors: bool,
                      sensors: bool) -> Diagram:
         # The bench always runs its sensors, without Meshcat or a sensor log.
-        return BenchDiagram(self.scenario, policy=policy)
+        return BenchDiagram(self.scenario, policy=policy,
+                            clock=self.scenario.hardware.panda.clock)
 
     def _SimulatedStation(self) -> Diagram:
         return self.diagram.GetSubsystemByName("sim_driver").GetSubsystemByName("station")
