@@ -33,3 +33,46 @@ def test_the_report_states_every_stage_and_links_the_picture():
     assert "| open-loop replay | 0/4 successes" in text
     assert "demos 61, encoders 120" in text and "reused from an earlier run: demos" in text
     assert "](diagram.svg)" in text
+
+
+@pytest.mark.slow
+def test_the_quick_pipeline_runs_and_every_number_in_its_report_comes_from_the_files(tmp_path):
+    """`mimictouch pipeline --quick`, as the README's first command runs it; then each figure of
+    report.md is recomputed from the files beside it (datasets, library, encoders, rollout CSVs):
+    a report that said something its files do not would fail here."""
+    import json
+
+    from mimictouch_drake.cli import main
+    from mimictouch_drake.data.dataset import dataset_info, read_successful
+    from mimictouch_drake.eval.offline import offline_mse
+    from mimictouch_drake.eval.rollouts import ReadOutcomesCsv, WilsonInterval
+    from mimictouch_drake.policies.factory import LoadEncoders
+    from mimictouch_drake.policies.knn.library import DemoLibrary
+
+    out = tmp_path / "run"
+    assert main(["pipeline", "--quick", "--out", str(out), "--json"]) == 0
+    report = (out / "report.md").read_text()
+    numbers = json.loads((out / "report.json").read_text())
+
+    for name in ("representation", "library", "test"):
+        info = dataset_info(out / "demos" / f"{name}.h5")
+        assert numbers["demos"][name]["trajectories"] == info["trajectories"]
+        assert (f"| {name} demos | {info['trajectories']} trajectories, {info['samples']} "
+                f"samples, outcomes {info['by_outcome']} |") in report
+    encoders = LoadEncoders(str(out / "encoders"))
+    library = DemoLibrary.load(out / "library.npz", encoders=encoders)
+    assert (f"| library | {len(library)} keys from {library.num_trajectories} trajectories, "
+            f"k = {library.k}, encoders {library.encoders_identity[:12]} |") in report
+    mse = offline_mse(library, read_successful(out / "demos" / "test.h5")[1], encoders,
+                      seed=0)["library"]
+    assert f"| offline MSE (noisy test set) | {mse:.4f} |" in report
+    for name, label in (("knn", "kNN policy (T+A+pose)"), ("openloop", "open-loop replay")):
+        outcomes = ReadOutcomesCsv(out / f"rollouts_{name}.csv")
+        k, n = sum(o.success for o in outcomes), len(outcomes)
+        low, high = WilsonInterval(k, n)
+        assert n == 4 and [o.seed for o in outcomes] == [0, 1, 2, 3]
+        assert (f"| {label} | {k}/{n} successes ({100 * k / n:.0f}%, 95% interval "
+                f"{100 * low:.0f}-{100 * high:.0f}%) |") in report
+    assert (out / numbers["picture"]).exists() and f"]({numbers['picture']})" in report
+    if numbers["action_serials"]:
+        assert (out / numbers["action_serials"]["plot"]).exists()
