@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import warnings
 from pathlib import Path
@@ -49,7 +48,7 @@ from mimictouch_drake.demos import aruco
 from mimictouch_drake.demos.alignment import make_trajectory
 from mimictouch_drake.demos.calibration import hand_eye_calibration, invert_transform
 from mimictouch_drake.demos.filtering import filter_poses
-from mimictouch_drake.files import ReadJsonObject, WriteAtomically
+from mimictouch_drake.files import ReadJsonObject
 
 REQUIRED_FILES = ("meta.json", "camera_intrinsics.json", "camera_times.csv", "gelsight_times.csv",
                   "microphone.wav", "calibration.json")
