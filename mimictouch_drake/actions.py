@@ -16,7 +16,7 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 ACTION_SIZE = 6
 
 
-def ApplyDeltaPose(X_WE: RigidTransform, action) -> RigidTransform:
+def ApplyDeltaPose(X_WE: RigidTransform, action: np.ndarray) -> RigidTransform:
     """Returns X_WE moved by `action` (see the module docstring)."""
     a = np.asarray(action, dtype=float)
     if a.shape != (ACTION_SIZE,) or not np.all(np.isfinite(a)):
@@ -32,7 +32,7 @@ def DeltaPoseBetween(X_WE_from: RigidTransform, X_WE_to: RigidTransform) -> np.n
     return np.concatenate([dp, RollPitchYaw(R_delta).vector()])
 
 
-def ClampDeltaPose(action, max_translation: float, max_rotation: float) -> np.ndarray:
+def ClampDeltaPose(action: np.ndarray, max_translation: float, max_rotation: float) -> np.ndarray:
     """Scales the translation and the rotation parts of `action` down to the given norms."""
     a = np.array(action, dtype=float)
     for part, limit in ((slice(0, 3), max_translation), (slice(3, 6), max_rotation)):
@@ -47,7 +47,7 @@ def PoseToVector(X: RigidTransform) -> np.ndarray:
     return np.concatenate([X.translation(), X.rotation().ToQuaternion().wxyz()])
 
 
-def VectorToPose(x) -> RigidTransform:
+def VectorToPose(x: np.ndarray) -> RigidTransform:
     """Inverse of PoseToVector; the quaternion is normalized."""
     q = np.asarray(x[3:7], dtype=float)
     return RigidTransform(RotationMatrix(Quaternion(q / np.linalg.norm(q))), np.asarray(x[:3]))

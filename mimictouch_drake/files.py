@@ -3,6 +3,7 @@
 import json
 import os
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
 
 
@@ -36,7 +37,8 @@ def ReadJsonObject(path: Path, error: type[Exception] = ValueError, what: str = 
     return data
 
 
-def CheckFormat(path, format_found, version_found, *, format: str, versions,
+def CheckFormat(path: Path | str, format_found: object, version_found: object, *, format: str,
+                versions: int | Iterable[int],
                 error: type[Exception] = ValueError) -> int:
     """Checks a file's header: `format_found` must be `format` and `version_found` one of
     `versions` (an int, or several); otherwise raises `error` naming the file, the field, what was

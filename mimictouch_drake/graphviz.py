@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mimictouch_drake.files import WriteAtomically
+
+if TYPE_CHECKING:
+    from pydrake.systems.framework import System
 
 FORMATS = (".svg", ".png", ".dot")
 
 
-def WriteDiagramPicture(diagram, path, *, max_depth: int = 2) -> Path:
+def WriteDiagramPicture(diagram: System, path: Path | str, *, max_depth: int = 2) -> Path:
     """Writes the Graphviz picture of `diagram`; the format follows the suffix of `path`."""
     path = Path(path)
     suffix = path.suffix.lower()

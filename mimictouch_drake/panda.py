@@ -8,7 +8,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import FixedOffsetFrame
+from pydrake.multibody.tree import FixedOffsetFrame, ModelInstanceIndex
 from pydrake.solvers import Solve
 
 from mimictouch_drake import MODELS_DIR
@@ -94,7 +94,8 @@ def GraspFingerPosition() -> float:
     return PEG_RADIUS + PAD_THICKNESS - GRASP_SQUEEZE
 
 
-def AddPanda(plant: MultibodyPlant, *, model: str = "bundled"):
+def AddPanda(plant: MultibodyPlant, *,
+             model: str = "bundled") -> tuple[ModelInstanceIndex, ModelInstanceIndex]:
     """Adds the Panda arm (base welded at the world origin) and our hand on its flange.
 
     `model` picks the arm: "bundled" (ours, offline) or "drake_models" (Drake's official arm with
@@ -134,8 +135,8 @@ def MakeArmControlPlant(*, model: str = "bundled") -> MultibodyPlant:
     return plant
 
 
-def SolveArmConfiguration(control_plant: MultibodyPlant, X_WE: RigidTransform, nominal_q,
-                          *, tolerance: float = 1e-5) -> np.ndarray:
+def SolveArmConfiguration(control_plant: MultibodyPlant, X_WE: RigidTransform,
+                          nominal_q: np.ndarray, *, tolerance: float = 1e-5) -> np.ndarray:
     """Joint positions that put E at X_WE, closest to `nominal_q`, within the joint limits."""
     ik = InverseKinematics(control_plant)
     frame_E = control_plant.GetFrameByName(EE_FRAME)

@@ -27,8 +27,9 @@ from pydrake.geometry import (CollisionFilterDeclaration, Meshcat, MeshcatVisual
                               MeshcatVisualizerParams, Role)
 from pydrake.lcm import DrakeLcmInterface
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant
-from pydrake.multibody.tree import JointActuatorIndex, PdControllerGains
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
+from pydrake.multibody.tree import (Frame, JointActuatorIndex, ModelInstanceIndex,
+                                   PdControllerGains, RigidBody)
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
 
@@ -53,7 +54,9 @@ def _exclude_robot_self_collisions(plant, scene_graph, instances) -> None:
     scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(robot))
 
 
-def AddSensorSystems(builder, plant, fixture, scenario: Scenario, *, pad_frame, pad_body):
+def AddSensorSystems(builder: DiagramBuilder, plant: MultibodyPlant, fixture: ModelInstanceIndex,
+                     scenario: Scenario, *, pad_frame: Frame,
+                     pad_body: RigidBody) -> tuple[TactileSensor, ContactMicrophone]:
     """Adds and connects the tactile sensor on `pad_body`'s gel (frame `pad_frame`) and the
     contact microphone at the base of the hole of `fixture`; returns (tactile, microphone)."""
     tactile = builder.AddNamedSystem("tactile_sensor", TactileSensor(

@@ -24,7 +24,7 @@ class InsertionOutcome:
         return asdict(self)
 
 
-def EvaluateInsertion(*, X_WF: RigidTransform, p_WB, X_EP: RigidTransform,
+def EvaluateInsertion(*, X_WF: RigidTransform, p_WB: np.ndarray, X_EP: RigidTransform,
                       X_EP_grasped: RigidTransform, hole_radius: float, success_depth: float,
                       actions: int, max_actions: int) -> InsertionOutcome:
     """Success: the peg's bottom B at least `success_depth` below the rim, inside the hole

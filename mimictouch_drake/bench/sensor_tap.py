@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgb8U
+
+if TYPE_CHECKING:
+    from mimictouch_drake.hardware.audio_sources import AudioQueue
+    from mimictouch_drake.hardware.frame_sources import FrameQueue
 
 
 class SensorTap(LeafSystem):
@@ -23,7 +29,8 @@ class SensorTap(LeafSystem):
         - audio_chunk
     """
 
-    def __init__(self, *, frame_queue, audio_queue, tactile_rate: float, audio_rate: float,
+    def __init__(self, *, frame_queue: FrameQueue, audio_queue: AudioQueue, tactile_rate: float,
+                 audio_rate: float,
                  audio_chunk_size: int, offset: float):
         super().__init__()
         self._frames, self._audio = frame_queue, audio_queue

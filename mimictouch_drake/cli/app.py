@@ -7,6 +7,7 @@ import logging
 import signal
 import sys
 import threading
+from collections.abc import Sequence
 
 from mimictouch_drake.cli import demos, encoders, policy, rollouts, station
 
@@ -24,7 +25,7 @@ def MakeParser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     import pydrake.common  # noqa: F401  (sets up Drake's logger, which we then quiet)
 
     # Drake's notices (e.g. that TAMSI, which a scenario may still pick, is deprecated).

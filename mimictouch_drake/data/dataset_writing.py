@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
 
 import h5py
@@ -82,7 +83,7 @@ def _commit(tmp: Path, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def write_dataset(path: str | Path, trajectories) -> Path:
+def write_dataset(path: str | Path, trajectories: Iterable[Trajectory]) -> Path:
     """Writes `trajectories` as a new dataset at `path` (atomically, replacing any file there)."""
     path = Path(path)
     trajectories = _validated(trajectories, str(path))
@@ -101,7 +102,7 @@ def write_dataset(path: str | Path, trajectories) -> Path:
     return path
 
 
-def append_trajectories(path: str | Path, trajectories) -> Path:
+def append_trajectories(path: str | Path, trajectories: Iterable[Trajectory]) -> Path:
     """Adds `trajectories` after the ones in `path` (creating it if missing).
 
     The old file is checked (format, version, numbering), copied into a temporary file beside it, the

@@ -75,6 +75,8 @@ name the file, the trajectory and the field.
 
 from __future__ import annotations
 
+from typing import Any
+
 import h5py
 import numpy as np
 
@@ -115,7 +117,7 @@ def read_array(group: h5py.Group, name: str, where: str) -> np.ndarray:
         raise DatasetError(f"{where}: {name}: unreadable (truncated or corrupt?): {e}") from None
 
 
-def read_attr(group: h5py.Group, name: str, where: str):
+def read_attr(group: h5py.Group, name: str, where: str) -> Any:
     if name not in group.attrs:
         raise DatasetError(f"{where}: {name}: missing attribute")
     value = group.attrs[name]

@@ -38,7 +38,8 @@ def ContactSheet(images: np.ndarray, times: np.ndarray, *, columns: int = 8,
     return sheet
 
 
-def Spectrogram(audio: np.ndarray, rate: float, *, size=(900, 320)) -> np.ndarray:
+def Spectrogram(audio: np.ndarray, rate: float, *,
+                size: tuple[int, int] = (900, 320)) -> np.ndarray:
     """A log-magnitude spectrogram image (RGB uint8), low frequencies at the bottom."""
     if len(audio) < 1024:
         raise ValueError("spectrogram: fewer than 1024 audio samples")

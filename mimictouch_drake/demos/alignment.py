@@ -25,6 +25,7 @@ clipped: timestamps must be strictly increasing, otherwise the error names the s
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -179,7 +180,8 @@ def _sample_phases(phases, phase_times, time: np.ndarray) -> np.ndarray:
 
 
 def make_trajectory(raw: RawStreams, *, source: str, outcome: str, scenario: str, seed: int,
-                    calibration, phases=None, phase_times=None, rate_hz: float = 15.0,
+                    calibration: np.ndarray, phases: Sequence[int] | None = None,
+                    phase_times: Sequence[float] | None = None, rate_hz: float = 15.0,
                     audio_window_s: float = 0.5, start_time: float | None = None,
                     end_time: float | None = None, keep_raw: bool = True) -> Trajectory:
     """Aligns `raw` (poses already in the robot base frame) and builds a validated Trajectory.

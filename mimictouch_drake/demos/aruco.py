@@ -15,6 +15,7 @@ has its corners at 99.5 and 159.5.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -78,7 +79,7 @@ class CameraIntrinsics:
     def camera_matrix(self) -> np.ndarray:
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
-    def dictionary(self):
+    def dictionary(self) -> cv2.aruco.Dictionary:
         return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.aruco_dictionary))
 
     def to_json(self) -> dict:
@@ -112,13 +113,14 @@ def marker_corners(marker_length_m: float) -> np.ndarray:
     return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
 
 
-def make_detector(intrinsics: CameraIntrinsics):
+def make_detector(intrinsics: CameraIntrinsics) -> cv2.aruco.ArucoDetector:
     parameters = cv2.aruco.DetectorParameters()
     parameters.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
     return cv2.aruco.ArucoDetector(intrinsics.dictionary(), parameters)
 
 
-def detect_marker_pose(image: np.ndarray, intrinsics: CameraIntrinsics, detector=None):
+def detect_marker_pose(image: np.ndarray, intrinsics: CameraIntrinsics,
+                      detector: cv2.aruco.ArucoDetector | None = None) -> np.ndarray | None:
     """X_CM (4x4) of the fingertip marker in one image (gray or BGR), or None when it is not seen."""
     detector = detector or make_detector(intrinsics)
     gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
@@ -148,7 +150,8 @@ def detect_marker_pose(image: np.ndarray, intrinsics: CameraIntrinsics, detector
     return X
 
 
-def estimate_marker_poses(frames, intrinsics: CameraIntrinsics):
+def estimate_marker_poses(frames: Iterable[tuple[float, np.ndarray]],
+                          intrinsics: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
     """Marker poses X_CM in a sequence of `(time, image)` frames.
 
     Returns (times (K,), poses (K,4,4)) for the K frames where the marker was found, and the caller

@@ -34,6 +34,8 @@ solution with a least-squares refinement of X_RC and X_EH together on all pose r
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import cv2
 import numpy as np
 import scipy.optimize
@@ -48,7 +50,7 @@ class CalibrationError(ValueError):
     """Calibration poses that are malformed or cannot determine the transform."""
 
 
-def make_transform(R, p) -> np.ndarray:
+def make_transform(R: np.ndarray, p: np.ndarray) -> np.ndarray:
     X = np.eye(4)
     X[:3, :3] = R
     X[:3, 3] = p
@@ -89,8 +91,9 @@ def _rotation_spread_deg(poses: np.ndarray) -> float:
     return best
 
 
-def hand_eye_calibration(robot_poses, camera_poses, *, method: str = "daniilidis",
-                         refine: bool = True, X_EH=None) -> np.ndarray:
+def hand_eye_calibration(robot_poses: np.ndarray, camera_poses: np.ndarray, *,
+                         method: str = "daniilidis", refine: bool = True,
+                         X_EH: np.ndarray | None = None) -> np.ndarray:
     """X_RC (4x4): the camera frame in the robot base frame, from paired poses (module docstring).
 
     robot_poses: (n,4,4) X_RE_i, the end-effector in the robot base frame (forward kinematics).
@@ -124,7 +127,7 @@ def hand_eye_calibration(robot_poses, camera_poses, *, method: str = "daniilidis
     return X
 
 
-def grip_offset(robot_poses, camera_poses, X_RC) -> np.ndarray:
+def grip_offset(robot_poses: np.ndarray, camera_poses: np.ndarray, X_RC: np.ndarray) -> np.ndarray:
     """X_EH: the hand frame in the end-effector frame implied by X_RC (mean over the pairs)."""
     A = _check_pose_list(robot_poses, "robot_poses")
     B = _check_pose_list(camera_poses, "camera_poses")
@@ -163,9 +166,14 @@ def _refine(A, B, X0, position_scale=1e-3, rotation_scale=np.deg2rad(0.5), X_EH=
     return unpack(solution.x)[0]
 
 
-def simulate_calibration_poses(X_true, n: int = 6, rng=None, position_noise: float = 0.3e-3,
-                               rotation_noise_deg: float = 0.1, *, start=(0.45, -0.15, 0.25),
-                               end=(0.45, 0.15, 0.05), X_EH=None, orientation_spread_deg: float = 40.0):
+def simulate_calibration_poses(X_true: np.ndarray, n: int = 6,
+                               rng: np.random.Generator | int | None = None,
+                               position_noise: float = 0.3e-3, rotation_noise_deg: float = 0.1, *,
+                               start: Sequence[float] = (0.45, -0.15, 0.25),
+                               end: Sequence[float] = (0.45, 0.15, 0.05),
+                               X_EH: np.ndarray | None = None,
+                               orientation_spread_deg: float = 40.0
+                               ) -> tuple[np.ndarray, np.ndarray]:
     """Simulates the paper's calibration: the object gripped at `n` equidistant positions on the line
     from `start` to `end` (robot frame, m), each grip in its own orientation (a random rotation of up
     to about `orientation_spread_deg` away from pointing down, as a hand holds it), seen by the robot
@@ -199,7 +207,7 @@ def simulate_calibration_poses(X_true, n: int = 6, rng=None, position_noise: flo
     return np.array(robot), np.array(camera)
 
 
-def transform_error(X_estimate, X_true) -> tuple[float, float]:
+def transform_error(X_estimate: np.ndarray, X_true: np.ndarray) -> tuple[float, float]:
     """(translation error in m, rotation error in degrees) between two transforms."""
     E = invert_transform(np.asarray(X_true)) @ np.asarray(X_estimate)
     return (float(np.linalg.norm(np.asarray(X_estimate)[:3, 3] - np.asarray(X_true)[:3, 3])),

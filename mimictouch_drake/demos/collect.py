@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from tqdm import tqdm
 
@@ -71,7 +72,7 @@ def _collect_one(source: str, scenario: Scenario, scenario_name: str, seed: int,
 
 
 def Collect(source: str, scenario: Scenario, *, scenario_name: str, n: int, seed: int,
-            out=None, reset_time: float | None = None, flush_every: int = 10,
+            out: Path | str | None = None, reset_time: float | None = None, flush_every: int = 10,
             human: HumanDemoConfig | None = None, usable_only: bool = False,
             progress: bool = True) -> CollectionReport:
     """Runs `n` demos from `source` (seeds seed, seed + 1, ...), appends the trajectories to
@@ -121,7 +122,7 @@ PAPER_SETS = {"representation": (100, False), "library": (20, True), "test": (10
 PAPER_MIX = {"failure_share": 0.15, "suboptimal_share": 0.15}
 
 
-def CollectPaperSets(scenario: Scenario, *, scenario_name: str, out_dir, seed: int = 0,
+def CollectPaperSets(scenario: Scenario, *, scenario_name: str, out_dir: Path | str, seed: int = 0,
                      sizes: dict | None = None, progress: bool = True) -> dict:
     """Writes representation.h5, library.h5 and test.h5 of simulated human demos into
     `out_dir`, each from its own seeds; returns each set's report. `sizes` overrides the

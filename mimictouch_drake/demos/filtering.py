@@ -27,7 +27,7 @@ class FilteringError(ValueError):
     """Poses or filter settings that cannot be filtered as asked."""
 
 
-def iqr_outliers(x, k: float = 1.5) -> np.ndarray:
+def iqr_outliers(x: np.ndarray, k: float = 1.5) -> np.ndarray:
     """Outlier mask of the interquartile-range rule, per column.
 
     A value is an outlier when it lies below Q1 - k IQR or above Q3 + k IQR of its column
@@ -54,7 +54,7 @@ def _check_poses(poses, name="poses") -> np.ndarray:
     return poses
 
 
-def pose_deltas(poses) -> np.ndarray:
+def pose_deltas(poses: np.ndarray) -> np.ndarray:
     """(N-1, 6): [d_p, d_rpy] between consecutive poses (module docstring)."""
     poses = _check_poses(poses)
     dp = poses[1:, :3, 3] - poses[:-1, :3, 3]
@@ -75,7 +75,7 @@ def median3(x: np.ndarray) -> np.ndarray:
     return np.median(np.stack([padded[:-2], padded[1:-1], padded[2:]]), axis=0)
 
 
-def remove_pose_outliers(poses, k: float = 1.5) -> np.ndarray:
+def remove_pose_outliers(poses: np.ndarray, k: float = 1.5) -> np.ndarray:
     """Finds outliers on the deltas between consecutive poses and replaces them with a window-3
     median of the poses.
 
@@ -113,7 +113,7 @@ def remove_pose_outliers(poses, k: float = 1.5) -> np.ndarray:
     return out
 
 
-def lowpass(x, rate_hz: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
+def lowpass(x: np.ndarray, rate_hz: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
     """Zero-phase Butterworth low-pass along axis 0 (scipy.signal.butter + filtfilt, run forwards and
     backwards, so the effective order is 2 * `order` and there is no delay). The ends are padded by
     odd extension (filtfilt's default) over three cutoff periods, or the whole signal if shorter.
@@ -142,7 +142,8 @@ def mean_rotation(R: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(R).mean().as_matrix()
 
 
-def lowpass_poses(poses, rate_hz: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
+def lowpass_poses(poses: np.ndarray, rate_hz: float, cutoff_hz: float,
+                  order: int = 4) -> np.ndarray:
     """Low-pass filters positions directly and rotations on SO(3).
 
     Rotations: with R_ref the mean rotation, r_i = log(R_ref^T R_i) (rotation vectors in the
@@ -164,7 +165,7 @@ def lowpass_poses(poses, rate_hz: float, cutoff_hz: float, order: int = 4) -> np
     return out
 
 
-def filter_poses(poses, rate_hz: float, cutoff_hz: float = 2.0, *, k: float = 1.5,
+def filter_poses(poses: np.ndarray, rate_hz: float, cutoff_hz: float = 2.0, *, k: float = 1.5,
                  order: int = 4) -> np.ndarray:
     """`remove_pose_outliers` then `lowpass_poses` (the paper's order)."""
     return lowpass_poses(remove_pose_outliers(poses, k), rate_hz, cutoff_hz, order)

@@ -8,7 +8,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import Context, LeafSystem
 
 from mimictouch_drake.actions import ACTION_SIZE, ClampDeltaPose, DeltaPoseBetween
 from mimictouch_drake.demos.human.sight import Sight
@@ -84,8 +84,8 @@ class TeleopOperator(LeafSystem):
         - phase
     """
 
-    def __init__(self, *, preset: OperatorPreset, rate: float, hole_translation,
-                 peg_bottom_offset: float, seed: int, **overrides):
+    def __init__(self, *, preset: OperatorPreset, rate: float, hole_translation: np.ndarray,
+                 peg_bottom_offset: float, seed: int, **overrides: float | FeltJam | None):
         super().__init__()
         preset = replace(preset, **overrides)
         preset.validate()
@@ -111,7 +111,7 @@ class TeleopOperator(LeafSystem):
         self.DeclareStateOutputPort("action", self._action)
         self.DeclareStateOutputPort("phase", self._phase)
 
-    def jams(self, context) -> int:
+    def jams(self, context: Context) -> int:
         """How many times the operator has felt the peg jam on the rim."""
         return int(context.get_discrete_state(self._jams).value()[0])
 

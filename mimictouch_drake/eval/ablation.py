@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -58,8 +59,9 @@ def AblationCsv(rows: list[AblationRow]) -> str:
 
 
 def RunAblation(scenario: Scenario, *, scenario_name: str, library: str, encoders: str,
-                test: str, n: int, seed: int, out_dir, processes: int | None = None,
-                settings=tuple(ABLATION_WEIGHTS), progress: bool = True) -> list[AblationRow]:
+                test: str, n: int, seed: int, out_dir: Path | str,
+                processes: int | None = None, settings: Sequence[str] = tuple(ABLATION_WEIGHTS),
+                progress: bool = True) -> list[AblationRow]:
     """Each setting's MSE and rollouts; writes `ablation.md`, `ablation.csv` and each
     setting's rollout outcomes (`rollouts_<setting>.csv`) into `out_dir`."""
     from mimictouch_drake.data.dataset import read_successful

@@ -29,6 +29,7 @@ from __future__ import annotations
 import io
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -37,6 +38,11 @@ from mimictouch_drake.data.dataset import PHASES, Trajectory
 from mimictouch_drake.files import WriteAtomically
 from mimictouch_drake.learning.byol_a import BYOLAConfig, log_mel_spectrogram
 from mimictouch_drake.learning.neighbours import nearest_rows, principal_basis
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
+
+    from mimictouch_drake.learning.encoders import Encoders
 
 # The labelled phases (the dataset's PHASES without -1, unknown).
 PHASE_LABELS = tuple(p for p in sorted(PHASES) if p >= 0)
@@ -156,8 +162,9 @@ def _embed(embed, inputs: np.ndarray, dim: int, what: str, batch: int, progress)
     return np.concatenate(parts)
 
 
-def embed(encoders, tactile: np.ndarray, audio: np.ndarray, *, name: str = "encoders",
-          batch: int = 64, progress=None) -> dict[str, np.ndarray]:
+def embed(encoders: Encoders, tactile: np.ndarray, audio: np.ndarray, *,
+          name: str = "encoders", batch: int = 64,
+          progress: tqdm | None = None) -> dict[str, np.ndarray]:
     """{"tactile": (N, tactile_dim), "audio": (N, audio_dim)} embeddings of N images and N audio
     windows; an embedding of another shape than the encoders declare raises EncoderEvalError
     naming `name`. `progress`: an optional tqdm-like bar, advanced by samples."""
@@ -208,9 +215,10 @@ def evaluate_features(features: dict[str, np.ndarray], phase: np.ndarray, trajec
     return EncoderEvaluation(features, phase, trajectory, held_out, report)
 
 
-def evaluate_encoders(trajectories: list[Trajectory], encoders, random_encoders, *, k: int = 1,
-                      held_out_share: float = 0.3, seed: int = 0, where: str = "dataset",
-                      progress=None) -> EncoderEvaluation:
+def evaluate_encoders(trajectories: list[Trajectory], encoders: Encoders,
+                      random_encoders: Encoders, *, k: int = 1, held_out_share: float = 0.3,
+                      seed: int = 0, where: str = "dataset",
+                      progress: tqdm | None = None) -> EncoderEvaluation:
     """Phase retrieval with `encoders`' embeddings, `random_encoders`' (random initialization of
     the same profile) and the raw baselines. The report has `<feature>_accuracy` for every name
     in FEATURES, the counts and the majority baseline, and the encoders' identities."""

@@ -18,11 +18,18 @@ trajectory's last sample has no action (the dataset stores zeros there), so it i
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mimictouch_drake.learning.action_mse import normalized_action_mse
+
+if TYPE_CHECKING:
+    from mimictouch_drake.data.trajectory import Trajectory
+    from mimictouch_drake.learning.encoders import Encoders
+    from mimictouch_drake.policies.knn.library import DemoLibrary
 
 # The modality ablation (paper appendix, Table "ablation"): weights for (tactile, audio, pose).
 ABLATION_WEIGHTS = {"none": (0.0, 0.0, 1.0), "T": (1.0, 0.0, 1.0), "A": (0.0, 1.0, 1.0),
@@ -44,7 +51,8 @@ class OfflineNoise:
                 raise ValueError(f"OfflineNoise.{name}: expected a finite value >= 0, got {v!r}")
 
 
-def add_noise(tactile, audio, X_WE, rng: np.random.Generator, noise: OfflineNoise = OfflineNoise()):
+def add_noise(tactile: np.ndarray, audio: np.ndarray, X_WE: np.ndarray, rng: np.random.Generator,
+              noise: OfflineNoise = OfflineNoise()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Noisy copies of (T, H, W, 3) uint8 images, (T, Wa) audio windows and (T, 4, 4) poses."""
     tactile = np.asarray(tactile)
     if tactile.dtype != np.uint8:
@@ -59,7 +67,8 @@ def add_noise(tactile, audio, X_WE, rng: np.random.Generator, noise: OfflineNois
     return noisy_images, noisy_audio, X
 
 
-def offline_mse(library, trajectories, encoders, *, weights: dict | None = None, seed: int = 0,
+def offline_mse(library: DemoLibrary, trajectories: Iterable[Trajectory], encoders: Encoders, *,
+                weights: dict | None = None, seed: int = 0,
                 noise: OfflineNoise = OfflineNoise(), progress: bool = False) -> dict:
     """{setting name: MSE} of `library`'s predictions on noisy copies of `trajectories`.
 

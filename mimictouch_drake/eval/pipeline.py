@@ -125,7 +125,7 @@ def _serials(evaluation, out: Path) -> dict | None:
                                    for c in map(TrendCorrelation, sequences)]}
 
 
-def RunPipeline(scenario: Scenario, *, scenario_name: str, out, quick: bool = False,
+def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quick: bool = False,
                 seed: int = 0, processes: int | None = None) -> PipelineResult:
     from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.eval.offline import offline_mse

@@ -22,6 +22,7 @@ import os
 import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
@@ -29,6 +30,11 @@ from mimictouch_drake.files import WriteAtomically
 from mimictouch_drake.world import FIXTURES
 from mimictouch_drake.policies.factory import MakePolicy, PolicySpec
 from mimictouch_drake.scenario import Scenario
+
+if TYPE_CHECKING:
+    from pydrake.geometry import Meshcat
+
+    from mimictouch_drake.success import InsertionOutcome
 
 Z_95 = 1.959963984540054  # the standard normal's 97.5% quantile
 
@@ -62,7 +68,8 @@ class RolloutOutcome:
     serials: tuple[int, ...] = ()
 
 
-def FailureReason(outcome, *, hole_radius: float, success_depth: float, max_actions: int) -> str:
+def FailureReason(outcome: InsertionOutcome, *, hole_radius: float, success_depth: float,
+                  max_actions: int) -> str:
     """Why an InsertionOutcome is not a success, in a few words ("success" when it is)."""
     if outcome.success:
         return "success"
@@ -94,7 +101,8 @@ def WriteRolloutDiagram(scenario: Scenario, spec: PolicySpec, seed: int, path: s
     WriteDiagramPicture(MakeInsertionDiagram(s, policy=MakePolicy(spec, s)), path)
 
 
-def RunRollout(scenario: Scenario, spec: PolicySpec, seed: int, *, meshcat=None) -> RolloutOutcome:
+def RunRollout(scenario: Scenario, spec: PolicySpec, seed: int, *,
+               meshcat: Meshcat | None = None) -> RolloutOutcome:
     """One episode from the start drawn with `seed`, judged by `success.EvaluateInsertion`."""
     from mimictouch_drake.simulation import InsertionEpisode
 
@@ -177,7 +185,8 @@ def _write_replay(scenario: Scenario, spec: PolicySpec, seed: int, path: Path) -
 
 
 def Evaluate(scenario: Scenario, spec: PolicySpec, *, n: int, seed: int,
-             processes: int | None = None, csv_path=None, replays_dir=None,
+             processes: int | None = None, csv_path: Path | str | None = None,
+             replays_dir: Path | str | None = None,
              progress: bool = True) -> Evaluation:
     """Runs rollouts with seeds seed .. seed + n - 1 in `processes` worker processes (default:
     one per core, at most n; 1 runs them here, serially). Writes the outcomes to `csv_path` and

@@ -9,6 +9,7 @@ a linear trend with little variance); one that jumps between phases does not.
 from __future__ import annotations
 
 import io
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,8 @@ import numpy as np
 from mimictouch_drake.files import WriteAtomically
 
 
-def SerialStatistics(sequences) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def SerialStatistics(sequences: Iterable[Sequence[float]]
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(steps, mean, std, count) over the rollouts' serial-number sequences, step by step: at step
     i only the sequences that are longer than i count. Raises ValueError when there is none."""
     sequences = [np.asarray(s, dtype=float) for s in sequences if len(s)]
@@ -30,7 +32,7 @@ def SerialStatistics(sequences) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.
     return (np.arange(length), np.nanmean(table, axis=0), np.nanstd(table, axis=0), count)
 
 
-def TrendCorrelation(serials) -> float:
+def TrendCorrelation(serials: Sequence[float]) -> float:
     """Spearman's rank correlation of one rollout's serial numbers with its step index (1: always
     later in the demonstrations; nan for fewer than two steps or constant serials)."""
     from scipy.stats import spearmanr
@@ -41,7 +43,8 @@ def TrendCorrelation(serials) -> float:
     return float(spearmanr(np.arange(len(serials)), serials).statistic)
 
 
-def WriteSerialPlot(sequences, path, *, title: str = "kNN policy") -> Path:
+def WriteSerialPlot(sequences: Iterable[Sequence[float]], path: Path | str, *,
+                    title: str = "kNN policy") -> Path:
     """A PNG of the mean and +-1 standard deviation of the serial numbers over `sequences` (one per
     successful rollout) against the rollout's step, written atomically."""
     import matplotlib

@@ -5,6 +5,7 @@ library of simulated human demos on the nominal hole that the tests and benchmar
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -18,8 +19,9 @@ if TYPE_CHECKING:
     from mimictouch_drake.learning.encoders import Encoders
 
 
-def EvaluateShifts(spec: PolicySpec, *, n: int, seed: int, directions=tuple(SHIFT_SCENARIOS),
-                   scenario_file=INSERTION_SCENARIOS, processes: int | None = None,
+def EvaluateShifts(spec: PolicySpec, *, n: int, seed: int,
+                   directions: Sequence[str] = tuple(SHIFT_SCENARIOS),
+                   scenario_file: Path | str = INSERTION_SCENARIOS, processes: int | None = None,
                    progress: bool = False) -> dict[str, Evaluation]:
     """{direction: Evaluation} of `spec` with rollout seeds seed .. seed + n - 1 in each of
     `directions` (keys of SHIFT_SCENARIOS)."""
@@ -31,7 +33,8 @@ def EvaluateShifts(spec: PolicySpec, *, n: int, seed: int, directions=tuple(SHIF
             for d in directions}
 
 
-def HumanDemoLibrary(folder, demos: int, *, scenario_file=INSERTION_SCENARIOS,
+def HumanDemoLibrary(folder: Path | str, demos: int, *,
+                     scenario_file: Path | str = INSERTION_SCENARIOS,
                      seed: int = 0) -> tuple[Path, Path, Encoders]:
     """(library file, demos file, encoders) in `folder`: the first `demos` successful simulated
     human demos on Default (seeds seed, seed + 1, ...), keyed by random cpu-profile encoders

@@ -104,7 +104,7 @@ class SoundDeviceAudio:
             blocks, self._blocks, self._queued = list(self._blocks), collections.deque(), 0
         return np.concatenate(blocks) if blocks else np.zeros(0, dtype=np.float32)
 
-    def close(self):
+    def close(self) -> None:
         self._stream.stop()
         self._stream.close()
 
@@ -112,7 +112,7 @@ class SoundDeviceAudio:
 class WavFileAudio:
     """A recorded WAV file, replayed n samples per read, at the file's own rate."""
 
-    def __init__(self, path, *, channel: int = 0):
+    def __init__(self, path: Path | str, *, channel: int = 0):
         self.name = f"WAV '{path}'"
         if not Path(path).is_file():
             raise RuntimeError(f"audio replay: no WAV file '{path}' "
@@ -140,7 +140,7 @@ class WavFileAudio:
         self._next += len(out)
         return out
 
-    def close(self):
+    def close(self) -> None:
         pass
 
 
@@ -154,7 +154,7 @@ class AudioQueue:
         self._blocks = collections.deque()
         self._lock = threading.Lock()
 
-    def put(self, samples) -> None:
+    def put(self, samples: np.ndarray) -> None:
         with self._lock:
             self._blocks.append(np.array(samples, dtype=np.float32).ravel())
 
@@ -163,7 +163,7 @@ class AudioQueue:
             blocks, self._blocks = list(self._blocks), collections.deque()
         return np.concatenate(blocks) if blocks else np.zeros(0, dtype=np.float32)
 
-    def close(self):
+    def close(self) -> None:
         pass
 
 
@@ -205,7 +205,7 @@ class StreamResampler:
         zi = np.zeros((0, 2)) if self._sos is None else np.zeros((self._sos.shape[0], 2))
         return ResamplerState(zi=zi, last=0.0, phase=1.0)
 
-    def step(self, x, state: ResamplerState):
+    def step(self, x: np.ndarray, state: ResamplerState) -> tuple[np.ndarray, ResamplerState]:
         """(output samples, new state) for the next input samples `x`."""
         x = np.asarray(x, dtype=np.float64)
         if self.identity or len(x) == 0:

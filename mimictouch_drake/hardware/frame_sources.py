@@ -84,14 +84,14 @@ class CameraFrames:
                 self._frame = frame
                 self._lock.notify_all()
 
-    def read(self, timeout: float = 0.0):
+    def read(self, timeout: float = 0.0) -> np.ndarray | None:
         with self._lock:
             if self._frame is None and timeout > 0:
                 self._lock.wait_for(lambda: self._frame is not None, timeout)
             frame, self._frame = self._frame, None
         return None if frame is None else _to_rgb(frame, self._cv2)
 
-    def close(self):
+    def close(self) -> None:
         self._running = False
         self._thread.join(timeout=1.0)
         self._capture.release()
@@ -100,7 +100,7 @@ class CameraFrames:
 class VideoFileFrames:
     """A recorded video, one frame per read, in order (None after the last)."""
 
-    def __init__(self, path):
+    def __init__(self, path: Path | str):
         cv2 = _cv2()
         self.name = f"video '{path}'"
         if not Path(path).is_file():
@@ -112,18 +112,18 @@ class VideoFileFrames:
                                "convert it to an MP4 (H.264) or AVI (MJPG) file")
         self._cv2 = cv2
 
-    def read(self, timeout: float = 0.0):
+    def read(self, timeout: float = 0.0) -> np.ndarray | None:
         ok, frame = self._capture.read()
         return _to_rgb(frame, self._cv2) if ok else None
 
-    def close(self):
+    def close(self) -> None:
         self._capture.release()
 
 
 class ImageFolderFrames:
     """A folder of frames (PNG, JPEG, ...), one per read in name order (None after the last)."""
 
-    def __init__(self, folder):
+    def __init__(self, folder: Path | str):
         self._cv2 = _cv2()
         self.name = f"image folder '{folder}'"
         folder = Path(folder)
@@ -136,7 +136,7 @@ class ImageFolderFrames:
                                f"({', '.join(IMAGE_SUFFIXES)})")
         self._next = 0
 
-    def read(self, timeout: float = 0.0):
+    def read(self, timeout: float = 0.0) -> np.ndarray | None:
         if self._next >= len(self._files):
             return None
         path = self._files[self._next]
@@ -149,7 +149,7 @@ class ImageFolderFrames:
                                "8-bit images")
         return _to_rgb(frame, self._cv2)
 
-    def close(self):
+    def close(self) -> None:
         pass
 
 
@@ -162,18 +162,18 @@ class FrameQueue:
         self._frames = collections.deque(maxlen=1)
         self._lock = threading.Lock()
 
-    def put(self, frame) -> None:
+    def put(self, frame: np.ndarray) -> None:
         frame = np.array(frame, dtype=np.uint8)
         if frame.ndim != 3 or frame.shape[2] != 3:
             raise ValueError(f"FrameQueue: expected an RGB frame (h x w x 3), got {frame.shape}")
         with self._lock:
             self._frames.append(frame)
 
-    def read(self, timeout: float = 0.0):
+    def read(self, timeout: float = 0.0) -> np.ndarray | None:
         with self._lock:
             return self._frames.pop() if self._frames else None
 
-    def close(self):
+    def close(self) -> None:
         pass
 
 

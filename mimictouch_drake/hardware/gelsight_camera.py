@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgb8U
+
+if TYPE_CHECKING:
+    from mimictouch_drake.hardware.frame_sources import FrameSource
 
 
 def _image(pixels: np.ndarray) -> ImageRgb8U:
@@ -35,7 +41,8 @@ class GelSightCamera(LeafSystem):
         - frames_missed
     """
 
-    def __init__(self, *, frames, width: int, height: int, rate: float, crop=(0, 0, 0, 0),
+    def __init__(self, *, frames: FrameSource, width: int, height: int, rate: float,
+                 crop: Sequence[int] = (0, 0, 0, 0),
                  background_frames: int = 1, frame_timeout: float = 2.0, offset: float = 0.0):
         super().__init__()
         import cv2

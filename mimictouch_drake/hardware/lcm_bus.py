@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 
 from pydrake.lcm import DrakeLcm
+from pydrake.systems.framework import Context
 
 CLOCKS = ("wall", "simulation")
 
@@ -19,7 +20,7 @@ def MakeLcm(url: str) -> DrakeLcm:
                            "(e.g. `sudo ip route add 224.0.0.0/4 dev lo` for ttl=0)") from None
 
 
-def NowMicros(clock: str, context) -> int:
+def NowMicros(clock: str, context: Context) -> int:
     """The time stamp of a message sent now: microseconds since the epoch on the "wall" clock
     (what Drake's Franka driver compares with its own clock) or of the diagram's time on the
     "simulation" clock."""

@@ -9,7 +9,7 @@ import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import LeafSystem
 
-from mimictouch_drake.hardware.audio_sources import ResamplerState, StreamResampler
+from mimictouch_drake.hardware.audio_sources import AudioSource, ResamplerState, StreamResampler
 
 _log = logging.getLogger(__name__)
 
@@ -42,7 +42,8 @@ class MicrophoneSource(LeafSystem):
         - underrun_overrun
     """
 
-    def __init__(self, *, audio, sample_rate: float, window_duration: float, update_rate: float,
+    def __init__(self, *, audio: AudioSource, sample_rate: float, window_duration: float,
+                 update_rate: float,
                  offset: float = 0.0):
         super().__init__()
         chunk = sample_rate / update_rate

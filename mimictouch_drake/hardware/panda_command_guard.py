@@ -9,9 +9,13 @@ the controller when status messages stop arriving and holds the last measured po
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from drake import lcmt_panda_command, lcmt_panda_status
 from pydrake.common.value import Value
+from pydrake.lcm import DrakeLcmInterface
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import LeafSystem
 
 from mimictouch_drake.hardware.lcm_bus import CLOCKS, NowMicros
@@ -24,7 +28,7 @@ class UnsafeCommandError(RuntimeError):
     """A joint command is malformed or outside the hardware limits; it was not sent."""
 
 
-def PandaPositionCommand(q, utime: int) -> lcmt_panda_command:
+def PandaPositionCommand(q: Sequence[float], utime: int) -> lcmt_panda_command:
     """The lcmt_panda_command of a position command, laid out as Drake's PandaCommandSender
     lays it out (position only, control_mode_expected = CONTROL_MODE_POSITION)."""
     message = lcmt_panda_command()
@@ -75,9 +79,11 @@ class PandaCommandGuard(LeafSystem):
         - watchdog_tripped
     """
 
-    def __init__(self, *, lcm, channel: str, period: float, clock: str, control_plant,
-                 position_lower, position_upper, velocity_limit, workspace_lower,
-                 workspace_upper, status_timeout: float):
+    def __init__(self, *, lcm: DrakeLcmInterface, channel: str, period: float, clock: str,
+                 control_plant: MultibodyPlant, position_lower: Sequence[float],
+                 position_upper: Sequence[float], velocity_limit: Sequence[float],
+                 workspace_lower: Sequence[float], workspace_upper: Sequence[float],
+                 status_timeout: float):
         super().__init__()
         if not period > 0:
             raise ValueError(f"PandaCommandGuard: period must be > 0 s, got {period}")
@@ -137,7 +143,7 @@ class PandaCommandGuard(LeafSystem):
         self.Check(q, np.asarray(q_last) if valid else measured)
         state.get_mutable_vector(self._state).set_value(np.concatenate([[1.0, 0.0], q]))
 
-    def Check(self, q, q_previous) -> None:
+    def Check(self, q: np.ndarray, q_previous: np.ndarray) -> None:
         """Raises UnsafeCommandError unless `q` may follow `q_previous` one period later."""
         q = np.asarray(q, dtype=float)
         if q.shape != (NUM_JOINTS,) or not np.all(np.isfinite(q)):

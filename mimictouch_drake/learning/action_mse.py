@@ -19,7 +19,7 @@ import numpy as np
 ACTION_SIZE = 6
 
 
-def action_range(actions) -> tuple[np.ndarray, np.ndarray]:
+def action_range(actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The training set's per-component minimum and maximum action, (6,) each."""
     a = np.asarray(actions, dtype=np.float64)
     if a.ndim != 2 or a.shape[1] != ACTION_SIZE or len(a) == 0:
@@ -27,7 +27,8 @@ def action_range(actions) -> tuple[np.ndarray, np.ndarray]:
     return a.min(axis=0), a.max(axis=0)
 
 
-def normalized_action_mse(predicted, truth, low, high) -> float:
+def normalized_action_mse(predicted: np.ndarray, truth: np.ndarray, low: np.ndarray,
+                          high: np.ndarray) -> float:
     """The paper's MSE between (n, 6) predicted and ground-truth actions, normalized with the
     training set's range [low, high] (see the module docstring)."""
     p = np.asarray(predicted, dtype=np.float64)

@@ -29,7 +29,7 @@ import copy
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Iterator, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import torch
@@ -244,7 +244,7 @@ class BootstrapNetworks(nn.Module, abc.ABC):
     projector, the symmetric loss and the EMA update. `BYOL` (images) and `byol_a.BYOLA` (audio) are
     this with their own encoder and input preparation (`_prepare`)."""
 
-    def __init__(self, config, build_encoder) -> None:
+    def __init__(self, config: Any, build_encoder: Callable[[Any], nn.Module]) -> None:
         """`config` has seed, device, feature_dim, projector_hidden_dim, projector_output_dim,
         predictor_hidden_dim, tau, lr and weight_decay; `build_encoder(config)` makes the encoder.
         The weights' initialization depends on `config.seed` only."""
@@ -268,12 +268,12 @@ class BootstrapNetworks(nn.Module, abc.ABC):
     def device(self) -> torch.device:
         return next(self.online_encoder.parameters()).device
 
-    def online_parameters(self):
+    def online_parameters(self) -> Iterator[nn.Parameter]:
         """Parameters the optimizer trains (encoder, projector, predictor)."""
         for module in (self.online_encoder, self.online_projector, self.predictor):
             yield from module.parameters()
 
-    def target_parameters(self):
+    def target_parameters(self) -> Iterator[nn.Parameter]:
         for module in (self.target_encoder, self.target_projector):
             yield from module.parameters()
 
@@ -295,7 +295,8 @@ class BootstrapNetworks(nn.Module, abc.ABC):
     def _prepare(self, x) -> torch.Tensor:
         """Raw input -> encoder input tensor on this module's device (each learner's own)."""
 
-    def loss(self, view1, view2) -> torch.Tensor:
+    def loss(self, view1: np.ndarray | torch.Tensor,
+             view2: np.ndarray | torch.Tensor) -> torch.Tensor:
         """Symmetric BYOL loss: mean over the batch of (2 - 2 cos) for v1->v2 plus v2->v1.
 
         The target runs under ``torch.no_grad`` in the module's mode (batch statistics while training).
@@ -312,7 +313,8 @@ class BootstrapNetworks(nn.Module, abc.ABC):
         loss_21 = byol_regression_loss(pred[n:], target[:n])
         return (loss_12 + loss_21).mean()
 
-    def step(self, view1, view2, optimizer: torch.optim.Optimizer) -> float:
+    def step(self, view1: np.ndarray | torch.Tensor, view2: np.ndarray | torch.Tensor,
+             optimizer: torch.optim.Optimizer) -> float:
         """One BYOL step on two views: loss, optimizer step, EMA update; returns the loss."""
         self.train()
         loss = self.loss(view1, view2)
@@ -323,7 +325,7 @@ class BootstrapNetworks(nn.Module, abc.ABC):
         return float(loss.detach())
 
     @torch.no_grad()
-    def embed(self, x) -> torch.Tensor:
+    def embed(self, x: np.ndarray | torch.Tensor) -> torch.Tensor:
         """Online encoder features (N x feature_dim), eval mode, no grad; the previous mode is restored."""
         was_training = self.online_encoder.training
         self.online_encoder.eval()

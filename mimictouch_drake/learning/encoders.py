@@ -81,7 +81,8 @@ def profile_named(name: str) -> EncoderProfile:
     return PROFILES[name]
 
 
-def config_from_dict(cls, data: dict, where: str):
+def config_from_dict(cls: type[BYOLConfig | BYOLAConfig], data: dict,
+                     where: str) -> BYOLConfig | BYOLAConfig:
     """A BYOLConfig / BYOLAConfig from its `asdict`, naming `where` for unknown or invalid fields."""
     if not isinstance(data, dict):
         raise EncodersError(f"{where}: expected a dict of {cls.__name__} fields, got {type(data).__name__}")

@@ -32,7 +32,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Optional, Union
+from typing import TYPE_CHECKING, Callable, Iterable, Optional, Union
 
 import numpy as np
 import torch
@@ -42,6 +42,9 @@ from mimictouch_drake.learning.byol import BYOL, TactileAugment, resize_square, 
 from mimictouch_drake.learning.byol_a import (BYOLA, AudioAugment, SpectrogramStats,
                                               log_mel_spectrogram)
 from mimictouch_drake.learning.encoders import EncoderProfile, Encoders, profile_named
+
+if TYPE_CHECKING:
+    from mimictouch_drake.data.trajectory import Trajectory
 
 CHECKPOINT_FILE, CONFIG_FILE, CURVE_FILE = "checkpoint.pt", "config.json", "training_curve.png"
 CHECKPOINT_FORMAT = "mimictouch_drake.encoder_training"
@@ -68,7 +71,8 @@ def train_image_side(profile: EncoderProfile) -> int:
     return int(math.ceil(1.25 * profile.tactile.image_size))
 
 
-def prepare_training_data(trajectories, profile: EncoderProfile, *, where: str = "dataset",
+def prepare_training_data(trajectories: Iterable[Trajectory], profile: EncoderProfile, *,
+                          where: str = "dataset",
                           progress: Optional[Callable] = None) -> TrainingData:
     """Frames resized to `train_image_side`, log-mels and their statistics, from `Trajectory`s.
 

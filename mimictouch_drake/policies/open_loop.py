@@ -3,12 +3,17 @@ baseline)."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from mimictouch_drake.actions import ACTION_SIZE
+
+if TYPE_CHECKING:
+    from mimictouch_drake.data.trajectory import Trajectory
 
 
 class OpenLoopPolicy(LeafSystem):
@@ -30,7 +35,7 @@ class OpenLoopPolicy(LeafSystem):
         - step
     """
 
-    def __init__(self, *, actions, rate: float = 15.0):
+    def __init__(self, *, actions: np.ndarray, rate: float = 15.0):
         super().__init__()
         actions = np.asarray(actions, dtype=float)
         if actions.ndim != 2 or actions.shape[1] != ACTION_SIZE or len(actions) == 0:
@@ -49,7 +54,7 @@ class OpenLoopPolicy(LeafSystem):
         self.DeclareStateOutputPort("step", self._step)
 
     @staticmethod
-    def FromTrajectory(trajectory, *, rate: float = 15.0) -> "OpenLoopPolicy":
+    def FromTrajectory(trajectory: Trajectory, *, rate: float = 15.0) -> "OpenLoopPolicy":
         """The policy replaying a dataset Trajectory's actions; its samples must be at `rate`
         (one recorded action per policy step), so a 5 Hz teleoperation trajectory is refused."""
         if abs(trajectory.rate_hz - rate) > 1e-9:

@@ -38,7 +38,7 @@ class ScriptedInsertion(LeafSystem):
         - phase
     """
 
-    def __init__(self, *, rate: float, hole_translation, peg_bottom_offset: float,
+    def __init__(self, *, rate: float, hole_translation: np.ndarray, peg_bottom_offset: float,
                  approach_clearance: float, approach_step: float, insert_step: float,
                  rotation_step: float, insert_depth: float,
                  R_WE_target: RotationMatrix | None = None):

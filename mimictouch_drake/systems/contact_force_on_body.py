@@ -2,8 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
+
 import numpy as np
 from pydrake.systems.framework import LeafSystem
+
+if TYPE_CHECKING:
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import RigidBody
 
 
 class ContactForceOnBody(LeafSystem):
@@ -20,7 +27,8 @@ class ContactForceOnBody(LeafSystem):
         - force
     """
 
-    def __init__(self, *, plant, body, ignore_bodies=()):
+    def __init__(self, *, plant: MultibodyPlant, body: RigidBody,
+                 ignore_bodies: Iterable[RigidBody] = ()):
         super().__init__()
         self._own = set(plant.GetCollisionGeometriesForBody(body))
         self._ignored = {g for b in ignore_bodies for g in plant.GetCollisionGeometriesForBody(b)}

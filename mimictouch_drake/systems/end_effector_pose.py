@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from pydrake.common.value import Value
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
+
+if TYPE_CHECKING:
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import RigidBody
 
 
 class EndEffectorPose(LeafSystem):
@@ -19,7 +25,7 @@ class EndEffectorPose(LeafSystem):
         - X_WE
     """
 
-    def __init__(self, *, plant, body, X_BE: RigidTransform):
+    def __init__(self, *, plant: MultibodyPlant, body: RigidBody, X_BE: RigidTransform):
         super().__init__()
         self._index = int(body.index())
         self._X_BE = RigidTransform(X_BE)

@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from pydrake.common.value import Value
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
+
+if TYPE_CHECKING:
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import Frame
 
 
 class ForwardKinematicsPose(LeafSystem):
@@ -22,7 +28,7 @@ class ForwardKinematicsPose(LeafSystem):
         - X_WE
     """
 
-    def __init__(self, *, control_plant, frame):
+    def __init__(self, *, control_plant: MultibodyPlant, frame: Frame):
         super().__init__()
         self._plant = control_plant
         self._plant_context = control_plant.CreateDefaultContext()

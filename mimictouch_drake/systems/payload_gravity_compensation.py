@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
+
+if TYPE_CHECKING:
+    from pydrake.multibody.plant import MultibodyPlant
 
 
 class PayloadGravityCompensation(LeafSystem):
@@ -25,7 +30,8 @@ class PayloadGravityCompensation(LeafSystem):
         - tau
     """
 
-    def __init__(self, *, control_plant, frame_E, mass: float, p_EP, period: float):
+    def __init__(self, *, control_plant: MultibodyPlant, frame_E: Frame, mass: float,
+                 p_EP: np.ndarray, period: float):
         super().__init__()
         if not mass >= 0:
             raise ValueError(f"PayloadGravityCompensation: mass must be >= 0 kg, got {mass}")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.common.eigen_geometry import AngleAxis
@@ -32,7 +34,8 @@ class PoseTargetIntegrator(LeafSystem):
         - action_count
     """
 
-    def __init__(self, *, rate: float, workspace_lower, workspace_upper, max_lead: float = np.inf,
+    def __init__(self, *, rate: float, workspace_lower: Sequence[float],
+                 workspace_upper: Sequence[float], max_lead: float = np.inf,
                  max_lead_angle: float = np.inf):
         super().__init__()
         if rate <= 0:

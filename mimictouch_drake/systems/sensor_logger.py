@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import Context, LeafSystem, ValueProducer
 from pydrake.systems.sensors import ImageRgb8U
 
 from mimictouch_drake.data.raw_streams import RawStreams
@@ -75,7 +75,7 @@ class SensorLogger(LeafSystem):
             log["audio_start_time"] = context.get_time() - self._audio_lag - self._chunk_duration
         log["audio"].append(np.asarray(self._audio.Eval(context), dtype=np.float32).copy())
 
-    def Streams(self, context) -> RawStreams:
+    def Streams(self, context: Context) -> RawStreams:
         log = self._entry(context)
         images = log["tactile_images"]
         return RawStreams(

@@ -10,7 +10,8 @@ from mimictouch_drake.data.raw_streams import RawStreams
 from mimictouch_drake.demos.human.config import HumanDemoConfig
 
 
-def to_camera_frame(streams: RawStreams, X_WC: RigidTransform, rng, config: HumanDemoConfig):
+def to_camera_frame(streams: RawStreams, X_WC: RigidTransform, rng: np.random.Generator,
+                    config: HumanDemoConfig) -> tuple[RawStreams, np.ndarray]:
     """The fingertip poses as the camera sees them: X_CE with noise and occasional outliers.
     Returns (streams in the camera frame, indices of the outliers)."""
     X_CW = X_WC.inverse().GetAsMatrix4()

@@ -32,7 +32,7 @@ def fingertip_for_point(R_FE: RotationMatrix, p_FL: np.ndarray, *, offset: float
 
 
 def step_towards(p: np.ndarray, q_wxyz: np.ndarray, p_target: np.ndarray, R_target: RotationMatrix,
-                 speed: float, angular_speed: float, dt: float):
+                 speed: float, angular_speed: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """One step of at most `speed * dt` m and `angular_speed * dt` rad from (p, q) to the target.
     Returns (position, quaternion wxyz)."""
     dp = p_target - p

@@ -13,6 +13,8 @@ at most 1.1 mm and 0.12 degrees over seeds 0-29).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from mimictouch_drake.data.raw_streams import RawStreams
@@ -21,10 +23,14 @@ from mimictouch_drake.demos.human.config import HumanDemoConfig
 from mimictouch_drake.demos.human.episode import HumanDemoEpisode
 from mimictouch_drake.scenario import Scenario
 
+if TYPE_CHECKING:
+    from mimictouch_drake.data.trajectory import Trajectory
+
 __all__ = ["HumanDemoConfig", "HumanDemoEpisode", "collect_human_demo", "process_human_demo"]
 
 
-def collect_human_demo(scenario: Scenario, seed: int, config: HumanDemoConfig | None = None):
+def collect_human_demo(scenario: Scenario, seed: int,
+                       config: HumanDemoConfig | None = None) -> tuple[RawStreams, dict]:
     """Runs one demonstration. Returns (RawStreams with poses X_CE in the camera frame, info):
     info holds success, outcome ("success" | "suboptimal" | "failure"), kind, sim and wall time,
     the ground-truth contact phases and their times, the camera pose X_WC (4x4) and the indices
@@ -40,7 +46,8 @@ def collect_human_demo(scenario: Scenario, seed: int, config: HumanDemoConfig | 
 
 
 def process_human_demo(raw_camera: RawStreams, info: dict, *, scenario_name: str,
-                       pose_cutoff_hz: float = 6.0, calibration_seed: int | None = None):
+                       pose_cutoff_hz: float = 6.0, calibration_seed: int | None = None
+                       ) -> tuple[Trajectory, np.ndarray]:
     """The paper's processing of one recording to a Trajectory (source "human"): the hand-eye
     calibration simulated from six grips (demos/calibration.py), the poses brought into the robot
     frame, IQR outlier removal and a zero-phase low-pass (demos/filtering.py), then alignment to

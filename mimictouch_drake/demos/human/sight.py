@@ -10,7 +10,7 @@ class Sight:
     `look_period` s, and look k's error is drawn from `np.random.default_rng([seed, k])`, so the
     same seed sees the same everywhere and no generator lives between calls."""
 
-    def __init__(self, point, *, noise: float, look_period: float, seed: int):
+    def __init__(self, point: np.ndarray, *, noise: float, look_period: float, seed: int):
         if noise < 0 or not look_period > 0 or seed < 0:
             raise ValueError(f"Sight: noise must be >= 0, look_period > 0 and seed >= 0; got "
                              f"{noise}, {look_period}, {seed}")

@@ -25,7 +25,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.multibody.tree import JointActuatorIndex, PdControllerGains
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
 from mimictouch_drake import MODELS_DIR
@@ -65,7 +65,8 @@ def DemoKind(seed: int, config: HumanDemoConfig) -> str:
                                 suboptimal_share=config.suboptimal_share)]
 
 
-def MakeHumanStation(scenario: Scenario, seed: int, config: HumanDemoConfig):
+def MakeHumanStation(scenario: Scenario, seed: int,
+                     config: HumanDemoConfig) -> tuple[Diagram, dict]:
     """The human demonstration diagram; returns (diagram, info) with the drawn style and poses."""
     scenario.validate()
     config.validate()

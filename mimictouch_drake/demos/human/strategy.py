@@ -109,7 +109,8 @@ class HumanStrategy:
             return x[_SDROP] * self._u
         return (x[_SDROP] + self._r_hole) * self._u
 
-    def step(self, x: np.ndarray, t: float, X_WE: RigidTransform, pad_force, audio) -> np.ndarray:
+    def step(self, x: np.ndarray, t: float, X_WE: RigidTransform, pad_force: np.ndarray,
+             audio: np.ndarray) -> np.ndarray:
         """The next state, from the state `x` at time `t` and what is sensed now."""
         x = np.array(x, dtype=float)
         force = np.zeros(3) if self._blank else np.asarray(pad_force, dtype=float)

@@ -10,12 +10,15 @@ faiss searches agree bit for bit.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 _BLOCK_BYTES = 1 << 19  # float32 differences of a block of rows, small enough to stay in the cache
 
 
-def weighted_distances(keys: dict, active, queries, rows=None) -> np.ndarray:
+def weighted_distances(keys: dict, active: Sequence[tuple[str, float]],
+                       queries: Sequence[np.ndarray], rows: np.ndarray | None = None) -> np.ndarray:
     """(n,) float64 distances of the keys `rows` (default all N) to one query.
 
     `keys` maps each input to its (N, D) float32 normalized keys, `active` lists the (input,
@@ -41,7 +44,7 @@ def weighted_distances(keys: dict, active, queries, rows=None) -> np.ndarray:
     return total
 
 
-def k_smallest(distances: np.ndarray, k: int):
+def k_smallest(distances: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     """(indices (k,), distances (k,)) of the k smallest `distances`, sorted by (distance, index)."""
     # The k smallest and every key tied with the k-th, then ordered.
     kth = distances[np.argpartition(distances, k - 1)[k - 1]]

@@ -13,6 +13,7 @@ import io
 import json
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -27,7 +28,7 @@ _META_FIELDS = ("k", "k_choices", "validation_mse", "weights", "encoders_identit
                 "scales_exact", "search")
 
 
-def write_library_file(library, path) -> Path:
+def write_library_file(library: Any, path: Path | str) -> Path:
     """Writes `library` (a `DemoLibrary`) to `path` atomically; returns the path."""
     meta = {"format": FORMAT, "schema_version": SCHEMA_VERSION, "k": library.k,
             "k_choices": list(library.k_choices),
@@ -49,7 +50,7 @@ def write_library_file(library, path) -> Path:
     return path
 
 
-def read_library_file(path) -> dict:
+def read_library_file(path: Path | str) -> dict:
     """The `DemoLibrary` constructor's keyword arguments from a file written by
     `write_library_file`, every field validated (ValueError naming the file and the field)."""
     path = Path(path)

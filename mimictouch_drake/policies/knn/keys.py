@@ -29,13 +29,19 @@ says which one it gave.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from pydrake.math import RigidTransform
 
 MODALITIES = ("tactile", "audio", "pose")
 POSE_SIZE = 6
 
 
-def max_pairwise_distance(X, *, exact_limit: int = 4096, starts: int = 8,
+def max_pairwise_distance(X: np.ndarray, *, exact_limit: int = 4096, starts: int = 8,
                           block: int = 512) -> tuple[float, bool]:
     """The largest Euclidean distance between two rows of X (N, D), and whether it is exact.
 
@@ -78,14 +84,14 @@ def max_pairwise_distance(X, *, exact_limit: int = 4096, starts: int = 8,
     return best, False
 
 
-def chordal_mean_rotation(R) -> np.ndarray:
+def chordal_mean_rotation(R: np.ndarray) -> np.ndarray:
     """The rotation matrix nearest (Frobenius) the mean of the (N, 3, 3) rotation matrices R."""
     M = np.asarray(R, dtype=np.float64).mean(axis=0)
     U, _, Vt = np.linalg.svd(M)
     return U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
 
 
-def as_poses(X_WE, what: str) -> np.ndarray:
+def as_poses(X_WE: np.ndarray | RigidTransform, what: str) -> np.ndarray:
     """(N, 4, 4) float64 from homogeneous matrices or objects with GetAsMatrix4 (RigidTransform)."""
     if hasattr(X_WE, "GetAsMatrix4"):
         X_WE = X_WE.GetAsMatrix4()
@@ -97,7 +103,7 @@ def as_poses(X_WE, what: str) -> np.ndarray:
     return X
 
 
-def tilt_vectors(R) -> np.ndarray:
+def tilt_vectors(R: np.ndarray) -> np.ndarray:
     """(N, 3) rotation vectors of the shortest rotations taking z to the z axes of the (N, 3, 3)
     rotation matrices R (their twist about z left out); the angle is in [0, pi)."""
     z = np.asarray(R, dtype=np.float64)[:, :, 2]
@@ -110,7 +116,7 @@ def tilt_vectors(R) -> np.ndarray:
     return out
 
 
-def pose_features(X_WE, R_ref) -> np.ndarray:
+def pose_features(X_WE: np.ndarray | RigidTransform, R_ref: np.ndarray) -> np.ndarray:
     """(N, 6): [p_WE, tilt vector of R_ref^T R_WE] (before the scaling by s_p and s_r)."""
     X = as_poses(X_WE, "X_WE")
     R = np.asarray(R_ref, dtype=np.float64).T @ X[:, :3, :3]
@@ -120,7 +126,7 @@ def pose_features(X_WE, R_ref) -> np.ndarray:
     return out
 
 
-def weights_vector(weights) -> np.ndarray:
+def weights_vector(weights: np.ndarray | Sequence[float] | dict[str, float]) -> np.ndarray:
     """The (tactile, audio, pose) weights as a (3,) array, from a sequence or a dict by input name
     (missing inputs weigh 0); ValueError unless finite, >= 0 and not all zero."""
     if isinstance(weights, dict):

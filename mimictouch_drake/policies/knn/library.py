@@ -31,7 +31,9 @@ identity of the encoders the keys were made with).
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -43,6 +45,12 @@ from mimictouch_drake.policies.knn.keys import (MODALITIES, as_poses, chordal_me
                                                 max_pairwise_distance, pose_features,
                                                 weights_vector)
 from mimictouch_drake.policies.knn.validation import choose_k, leave_one_trajectory_out_mse
+
+if TYPE_CHECKING:
+    from pydrake.math import RigidTransform
+
+    from mimictouch_drake.data.trajectory import Trajectory
+    from mimictouch_drake.learning.encoders import Encoders
 
 DEFAULT_K_CHOICES = (1, 2, 3, 5, 8, 13, 20)
 SEARCH_METHODS = ("auto", "numpy", "faiss")
@@ -56,8 +64,11 @@ class DemoLibrary:
     computed) or `load`. `faiss_search`, when given, is a `FaissSearch` of these `projections` to
     share (its indexes do not depend on the weights: `with_weights`)."""
 
-    def __init__(self, *, keys: dict, scales: dict, R_ref, pose_part_scales, projections: dict,
-                 actions, trajectory_ids, serials, k: int, k_choices, validation_mse, weights,
+    def __init__(self, *, keys: dict, scales: dict, R_ref: np.ndarray,
+                 pose_part_scales: np.ndarray, projections: dict, actions: np.ndarray,
+                 trajectory_ids: np.ndarray, serials: np.ndarray, k: int,
+                 k_choices: Sequence[int], validation_mse: dict[int, float],
+                 weights: np.ndarray | Sequence[float] | dict[str, float],
                  encoders_identity: str, scales_exact: dict, search: str = "auto",
                  faiss_search: FaissSearch | None = None):
         self._keys = {m: np.ascontiguousarray(keys[m], dtype=np.float32) for m in MODALITIES}
@@ -88,8 +99,12 @@ class DemoLibrary:
     # Construction ---------------------------------------------------------------------------
 
     @classmethod
-    def from_keys(cls, *, tactile, audio, X_WE, actions, trajectory_ids, serials,
-                  k=DEFAULT_K_CHOICES, weights=(1.0, 1.0, 1.0), encoders_identity: str = "",
+    def from_keys(cls, *, tactile: np.ndarray, audio: np.ndarray,
+                  X_WE: np.ndarray | RigidTransform, actions: np.ndarray,
+                  trajectory_ids: np.ndarray, serials: np.ndarray,
+                  k: int | Sequence[int] = DEFAULT_K_CHOICES,
+                  weights: np.ndarray | Sequence[float] | dict[str, float] = (1.0, 1.0, 1.0),
+                  encoders_identity: str = "",
                   search: str = "auto", search_rank: int = 32, exact_limit: int = 4096,
                   seed: int = 0) -> "DemoLibrary":
         """A library from (N, tactile_dim) and (N, audio_dim) embeddings, (N, 4, 4) poses, (N, 6)
@@ -149,8 +164,11 @@ class DemoLibrary:
         return library
 
     @classmethod
-    def build(cls, trajectories, encoders, *, k=DEFAULT_K_CHOICES, weights=(1.0, 1.0, 1.0),
-              trajectory_ids=None, progress: bool = False, **options) -> "DemoLibrary":
+    def build(cls, trajectories: Iterable[Trajectory], encoders: Encoders, *,
+              k: int | Sequence[int] = DEFAULT_K_CHOICES,
+              weights: np.ndarray | Sequence[float] | dict[str, float] = (1.0, 1.0, 1.0),
+              trajectory_ids: Sequence[int] | None = None, progress: bool = False,
+              **options: int | str) -> "DemoLibrary":
         """A library from `mimictouch_drake.data.dataset.Trajectory`s, embedding each sample's tactile
         frame and audio window with `encoders` (`Encoders.embed_tactile` / `embed_audio`).
         `trajectory_ids` (default 0, 1, ...) names each trajectory, e.g. its index in the dataset."""
@@ -178,7 +196,8 @@ class DemoLibrary:
                              serials=joined["serials"], k=k, weights=weights,
                              encoders_identity=encoders.identity, **options)
 
-    def with_weights(self, weights, k: int | None = None) -> "DemoLibrary":
+    def with_weights(self, weights: np.ndarray | Sequence[float] | dict[str, float],
+                     k: int | None = None) -> "DemoLibrary":
         """The same keys with other weights (and k): for the modality ablation. Shares the arrays
         and the faiss indexes."""
         return DemoLibrary(keys=self._keys, scales=self.scales, scales_exact=self.scales_exact,
@@ -216,7 +235,8 @@ class DemoLibrary:
 
     # Queries -------------------------------------------------------------------------------
 
-    def query_keys(self, y_T, y_A, X_WE) -> dict:
+    def query_keys(self, y_T: np.ndarray, y_A: np.ndarray,
+                   X_WE: np.ndarray | RigidTransform) -> dict:
         """A query's normalized inputs (float64), as the library's keys are made."""
         q = {}
         for name, y in (("tactile", y_T), ("audio", y_A)):
@@ -228,13 +248,14 @@ class DemoLibrary:
         q["pose"] = pose_features(X_WE, self.R_ref)[0] / self._pose_divisor / self.scales["pose"]
         return q
 
-    def distances(self, q: dict, rows=None) -> np.ndarray:
+    def distances(self, q: dict, rows: np.ndarray | None = None) -> np.ndarray:
         """Exact weighted distances of the normalized query `q` to the keys `rows` (default all),
         as every search computes them (`distances.py`)."""
         return weighted_distances(self._keys, self._active,
                                   [q[m].astype(np.float32) for m, _ in self._active], rows)
 
-    def neighbours(self, q: dict, k: int | None = None, method: str | None = None):
+    def neighbours(self, q: dict, k: int | None = None,
+                   method: str | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The k nearest keys to the normalized query `q`: (indices (k,), distances (k,)), sorted
         by (distance, index), by `method` (default the library's `search`)."""
         k = self.k if k is None else int(k)
@@ -249,12 +270,13 @@ class DemoLibrary:
         return self._faiss.neighbours(
             q, k, self._active, lambda rows: weighted_distances(self._keys, self._active, q32, rows))
 
-    def predict(self, indices, distances) -> np.ndarray:
+    def predict(self, indices: np.ndarray, distances: np.ndarray) -> np.ndarray:
         """softmax(-distance)-weighted mean of the neighbours' actions."""
         w = np.exp(-(np.asarray(distances) - np.min(distances)))
         return (w / w.sum()) @ self.actions[np.asarray(indices)]
 
-    def query(self, y_T, y_A, X_WE, *, method: str | None = None):
+    def query(self, y_T: np.ndarray, y_A: np.ndarray, X_WE: np.ndarray | RigidTransform, *,
+              method: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(action (6,), neighbour serial numbers (k,), neighbour trajectory ids (k,)) for one
         observation: embeddings y_T and y_A and the end-effector pose X_WE ((4, 4) or a
         RigidTransform)."""
@@ -263,7 +285,7 @@ class DemoLibrary:
 
     # Files -------------------------------------------------------------------------------------
 
-    def check_encoders(self, encoders, where: str = "library") -> None:
+    def check_encoders(self, encoders: Encoders, where: str = "library") -> None:
         """Raises ValueError naming both identities when `encoders` are not the library's."""
         if encoders.identity != self.encoders_identity:
             raise ValueError(f"{where}: built with encoders {self.encoders_identity!r}, but the given "
@@ -273,12 +295,12 @@ class DemoLibrary:
                 raise ValueError(f"{where}: {m} keys have {self._dims[m]} dimensions, the encoders "
                                  f"give {dim}")
 
-    def save(self, path) -> Path:
+    def save(self, path: Path | str) -> Path:
         """Writes the library to `path` (.npz) atomically (`file.py`)."""
         return write_library_file(self, path)
 
     @classmethod
-    def load(cls, path, encoders=None) -> "DemoLibrary":
+    def load(cls, path: Path | str, encoders: Encoders | None = None) -> "DemoLibrary":
         """Reads and validates a library written by `save`; with `encoders`, also checks that the
         library was built with them (ValueError naming both identities otherwise)."""
         fields = read_library_file(path)

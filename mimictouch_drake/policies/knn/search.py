@@ -18,6 +18,7 @@ weighting of a library; faiss runs on one thread (one query at a time).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -66,8 +67,9 @@ class Projection:
         return part
 
 
-def rerank(exact, k: int, rows: np.ndarray, lower: np.ndarray, kth: float = np.inf,
-           chunk: int = 16):
+def rerank(exact: Callable[[np.ndarray], np.ndarray], k: int, rows: np.ndarray,
+           lower: np.ndarray, kth: float = np.inf,
+           chunk: int = 16) -> tuple[np.ndarray, np.ndarray]:
     """The k nearest of `rows` by the exact distances `exact(rows)`, sorted by (distance, index):
     exact distances are taken in the order of the rows' lower bounds `lower` until the next bound
     exceeds the k-th exact distance so far (or the given upper bound `kth` of it)."""
@@ -112,7 +114,8 @@ class FaissSearch:
             index.add(keys)
             self._indexes[m] = (index, float(np.einsum("ij,ij->i", keys, keys).max()))
 
-    def neighbours(self, q: dict, k: int, active, exact):
+    def neighbours(self, q: dict, k: int, active: Sequence[tuple[str, float]],
+                   exact: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """(indices (k,), distances (k,)) of the k nearest keys to the normalized query `q`
         ({input: (D,) float64}), with `active` the (input, weight > 0) pairs and `exact(rows)` the
         library's exact weighted distances of the keys `rows`."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.math import RigidTransform
@@ -9,6 +11,9 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from mimictouch_drake.actions import ACTION_SIZE
 from mimictouch_drake.policies.knn.library import DemoLibrary
+
+if TYPE_CHECKING:
+    from mimictouch_drake.learning.encoders import Encoders
 
 
 class KnnPolicy(LeafSystem):
@@ -58,7 +63,7 @@ class KnnPolicy(LeafSystem):
         state.get_mutable_vector(self._serials).set_value(serials.astype(float))
 
 
-def MakeKnnPolicy(library: DemoLibrary, encoders, *, rate: float = 15.0) -> Diagram:
+def MakeKnnPolicy(library: DemoLibrary, encoders: Encoders, *, rate: float = 15.0) -> Diagram:
     """The encoders and the KnnPolicy as one Diagram, usable as `MakeController`'s policy.
 
     Inputs `X_WE`, `tactile.image` (ImageRgb8U), `audio.window` (22,050 samples); outputs `action`

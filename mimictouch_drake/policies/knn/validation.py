@@ -8,13 +8,17 @@ smaller k on a tie).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+
 import numpy as np
 
 from mimictouch_drake.learning.action_mse import action_range, normalized_action_mse
 
 
-def leave_one_trajectory_out_mse(keys: dict, weights: dict, trajectory_ids, actions, k_choices,
-                                 predict, block: int = 256) -> dict:
+def leave_one_trajectory_out_mse(keys: dict, weights: dict, trajectory_ids: np.ndarray,
+                                 actions: np.ndarray, k_choices: Sequence[int],
+                                 predict: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                                 block: int = 256) -> dict:
     """{k: the paper's MSE when every key's action is predicted from the other trajectories' keys}.
 
     `keys` are the normalized (N, D) keys of the inputs with a weight in `weights` ({input: w > 0});

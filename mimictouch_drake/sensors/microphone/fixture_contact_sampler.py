@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.multibody.tree import BodyIndex
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import Context, LeafSystem
+
+if TYPE_CHECKING:
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import RigidBody
 
 # Faces of a hydroelastic contact surface used to estimate its mean normal (area-weighted); a
 # strided subset keeps the per-sample work bounded on surfaces with hundreds of faces.
@@ -53,7 +59,8 @@ class FixtureContactSampler(LeafSystem):
     0.19 ms inside a running simulation, whose plant step leaves the caches cold; 2-core machine).
     """
 
-    def __init__(self, *, plant, fixture_bodies, p_WM, period: float, capacity: int,
+    def __init__(self, *, plant: MultibodyPlant, fixture_bodies: Sequence[BodyIndex | RigidBody],
+                 p_WM: np.ndarray, period: float, capacity: int,
                  attenuation_length: float = 0.1):
         """
         Args:
@@ -121,7 +128,7 @@ class FixtureContactSampler(LeafSystem):
         d = p_W - self._p_WM
         return 1.0 / (1.0 + math.sqrt(d @ d) / self._attenuation_length) * f_n
 
-    def ContactLevels(self, context) -> tuple[float, float]:
+    def ContactLevels(self, context: Context) -> tuple[float, float]:
         """(sum a_i f_i, sum a_i f_i s_i) over the contacts that involve a fixture body now."""
         results = self._contact_results.Eval(context)
         force = drive = 0.0

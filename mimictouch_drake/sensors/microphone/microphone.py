@@ -10,12 +10,19 @@ noise floor lies under both (see `synthesis.py` beside this file).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from mimictouch_drake.sensors.microphone.config import ContactMicrophoneConfig
 from mimictouch_drake.sensors.microphone.sound_synthesizer import ContactSoundSynthesizer
 from mimictouch_drake.sensors.microphone.fixture_contact_sampler import FixtureContactSampler
+
+if TYPE_CHECKING:
+    import numpy as np
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import BodyIndex, RigidBody
 
 
 class ContactMicrophone(Diagram):
@@ -58,7 +65,8 @@ class ContactMicrophone(Diagram):
     as scraping.
     """
 
-    def __init__(self, *, plant, fixture_bodies, p_WM,
+    def __init__(self, *, plant: MultibodyPlant, fixture_bodies: Sequence[BodyIndex | RigidBody],
+                 p_WM: np.ndarray,
                  config: ContactMicrophoneConfig | None = None):
         """
         Args:

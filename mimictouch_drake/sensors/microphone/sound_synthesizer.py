@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from mimictouch_drake.sensors.microphone.synthesis import (friction_filter, friction_noise,
                                                            impulse_train, interpolated_envelope,
@@ -109,7 +109,7 @@ class ContactSoundSynthesizer(LeafSystem):
         """Samples in `audio_window` (window_duration * sample_rate)."""
         return self._window_size
 
-    def Synthesize(self, context, state):
+    def Synthesize(self, context: Context, state: DiscreteValues) -> None:
         """The chunk update: synthesizes the next chunk into `state` (public for benchmarks)."""
         t = context.get_time()
         N, fs = self._chunk_size, self._fs

@@ -14,7 +14,8 @@ from numba import njit
 
 
 @njit(cache=True)
-def FillPlanes(vertices, counts, planes, field):
+def FillPlanes(vertices: np.ndarray, counts: np.ndarray, planes: np.ndarray,
+               field: np.ndarray) -> None:
     """Draws convex polygons into `field` (float32, rows x cols), each pixel whose centre is
     inside a polygon getting max(a u + b v + c, 0) of that polygon's plane (u column, v row);
     later polygons overwrite earlier ones. `vertices` (sum of counts, 2) are the polygons' (u, v)
@@ -50,7 +51,8 @@ def FillPlanes(vertices, counts, planes, field):
 
 
 @njit(cache=True)
-def ShadingDelta(spread, spacing, to_delta, delta):
+def ShadingDelta(spread: np.ndarray, spacing: float, to_delta: np.ndarray,
+                 delta: np.ndarray) -> tuple[int, int]:
     """The intensity change (3 x rows x cols, float32) of the gel pressed to depth `spread`.
 
     The gel's surface is at height -spread; its unit normal is (d_cols, -d_rows, 1) nz with
@@ -105,7 +107,8 @@ def _Slopes(f, spacing, out):
 
 
 @njit(cache=True)
-def AddUpsampled(delta, scale_y, scale_x, r0, r1, out):
+def AddUpsampled(delta: np.ndarray, scale_y: float, scale_x: float, r0: int, r1: int,
+                 out: np.ndarray) -> None:
     """Adds `delta` (3 x a coarser grid) bilinearly interpolated to the image's resolution
     (pixel centres aligned, edges clamped, as cv2.resize INTER_LINEAR: source coordinate
     (r + 0.5) scale_y - 0.5 for image row r, with scale_y = delta rows / image rows; the same
@@ -165,7 +168,10 @@ def _Source(i, scale, size):
 
 
 @njit(cache=True)
-def ProjectFaces(vertices_W, pressure, counts, indices, R_PW, p_PW, pixel_size, width, height):
+def ProjectFaces(vertices_W: np.ndarray, pressure: np.ndarray, counts: np.ndarray,
+                 indices: np.ndarray, R_PW: np.ndarray, p_PW: np.ndarray, pixel_size: float,
+                 width: int, height: int
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Contact faces projected onto the pad's pixel grid, lowest pressure first.
 
     `vertices_W` (N, 3) and `pressure` (N,) of the vertices, `counts` (F,) of the faces and

@@ -7,10 +7,13 @@ x = (u + 0.5 - W/2) * pixel_size, y = (H/2 - v - 0.5) * pixel_size.
 """
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+from pydrake.geometry import ContactSurface
+from pydrake.math import RigidTransform
 
 from mimictouch_drake.sensors.tactile.kernels import (AddUpsampled, FillPlanes, ProjectFaces,
                                                       ShadingDelta)
@@ -27,7 +30,7 @@ class PadGrid:
     pixel_size: float
 
 
-def SurfaceFaces(surface) -> tuple:
+def SurfaceFaces(surface: ContactSurface) -> tuple:
     """A contact surface's faces as numpy arrays: (vertices in W (N, 3), pressure at each vertex
     (N,), vertex counts of the faces (F,), the faces' vertex indices one face after another (sum
     of counts,))."""
@@ -65,7 +68,8 @@ class ContactPolygons:
     depth_planes: np.ndarray  # (F, 3)
 
 
-def ProjectContact(surfaces_faces, X_WP, grid: PadGrid) -> ContactPolygons:
+def ProjectContact(surfaces_faces: Sequence[tuple], X_WP: RigidTransform,
+                   grid: PadGrid) -> ContactPolygons:
     """Projects contact surfaces, given by their SurfaceFaces, into the pad's pixel grid (see
     ContactPolygons)."""
     if not surfaces_faces:
@@ -174,7 +178,7 @@ class NoiseBank:
 
     MARGIN = 96
 
-    def __init__(self, shape, seed: int, std: float = 1.0):
+    def __init__(self, shape: tuple[int, int, int], seed: int, std: float = 1.0):
         h, w, c = shape
         self._seed = int(seed)
         self._shape = (h, w)

@@ -1,16 +1,22 @@
 """TactileSensor: a GelSight-like image of the gel pad, rendered from hydroelastic contact."""
 
 import copy
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.geometry import GeometryId
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import ContactResults, MultibodyPlant
+from pydrake.multibody.tree import Frame
+from pydrake.systems.framework import Context, LeafSystem, ValueProducer
 from pydrake.systems.sensors import ImageRgb8U
 
-from mimictouch_drake.sensors.tactile.rendering import (SHADING_STEP, GelOptics, GelShader,
-                                                        NoiseBank, PadGrid, ProjectContact,
-                                                        RasterizePlanes, SurfaceFaces)
+from mimictouch_drake.sensors.tactile.rendering import (SHADING_STEP, ContactPolygons, GelOptics,
+                                                        GelShader, NoiseBank, PadGrid,
+                                                        ProjectContact, RasterizePlanes,
+                                                        SurfaceFaces)
 
 
 @dataclass
@@ -74,7 +80,8 @@ class TactileSensor(LeafSystem):
         - pad_force
     """
 
-    def __init__(self, *, plant, pad_frame, pad_geometries, config: TactileSensorConfig):
+    def __init__(self, *, plant: MultibodyPlant, pad_frame: Frame,
+                 pad_geometries: Iterable[GeometryId], config: TactileSensorConfig):
         super().__init__()
         config.validate()
         self._config = config
@@ -119,7 +126,8 @@ class TactileSensor(LeafSystem):
         """The image of the unpressed gel (height x width x 3, uint8)."""
         return self._background.copy()
 
-    def Render(self, contact_results, X_WP, frame_index: int, out=None):
+    def Render(self, contact_results: ContactResults, X_WP: RigidTransform, frame_index: int,
+               out: ImageRgb8U | None = None) -> tuple[ImageRgb8U, ContactPolygons, np.ndarray]:
         """One frame: (ImageRgb8U, ContactPolygons, [normal, shear_x, shear_y]) for the given
         contact results and pad pose X_WP; `frame_index` seeds its noise. The image is drawn into
         `out` when given."""
@@ -171,7 +179,7 @@ class TactileSensor(LeafSystem):
         polygons = self._polygons.Eval(context)
         output.set_value(RasterizePlanes(polygons, polygons.pressure_planes, self._grid))
 
-    def PadPose(self, context):
+    def PadPose(self, context: Context) -> RigidTransform:
         """X_WP, the pad frame in world, from this system's `body_poses` input."""
         return self._poses.Eval(context)[self._pad_body] @ self._X_BP
 
