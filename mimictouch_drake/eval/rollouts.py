@@ -33,15 +33,12 @@ from mimictouch_drake.world import FIXTURES
 from mimictouch_drake.policies.factory import MakePolicy, PolicySpec
 from mimictouch_drake.scenario import Scenario
 
-<<<<<<< HEAD
-RUN_FORMAT = "mimictouch_drake.rollouts"  # the .run.json beside an outcomes CSV
-=======
 if TYPE_CHECKING:
     from pydrake.geometry import Meshcat
 
     from mimictouch_drake.success import InsertionOutcome
 
->>>>>>> annotations
+RUN_FORMAT = "mimictouch_drake.rollouts"  # the .run.json beside an outcomes CSV
 Z_95 = 1.959963984540054  # the standard normal's 97.5% quantile
 
 
@@ -268,14 +265,8 @@ def _write_replay(scenario: Scenario, spec: PolicySpec, seed: int, path: Path) -
 
 
 def Evaluate(scenario: Scenario, spec: PolicySpec, *, n: int, seed: int,
-<<<<<<< HEAD
              processes: int | None = None, csv_path: str | Path | None = None,
              replays_dir: str | Path | None = None, progress: bool = True) -> Evaluation:
-=======
-             processes: int | None = None, csv_path: Path | str | None = None,
-             replays_dir: Path | str | None = None,
-             progress: bool = True) -> Evaluation:
->>>>>>> annotations
     """Runs rollouts with seeds seed .. seed + n - 1 in `processes` worker processes (default:
     one per core, at most n; 1 runs them here, serially). Writes replays of the first success
     and the first failure into `replays_dir` when given.
