@@ -54,8 +54,8 @@ def main() -> None:
     args = parser.parse_args()
     if bool(args.library) != bool(args.encoders):
         parser.error("--library and --encoders go together")
-    from mimictouch_drake.policies.factory import PolicySpec
     from mimictouch_drake.eval.shifts import EvaluateShifts, HumanDemoLibrary
+    from mimictouch_drake.policies.factory import PolicySpec
     from mimictouch_drake.world import SHIFT_SCENARIOS
 
     directions = args.directions.split(",")

@@ -21,11 +21,11 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from mimictouch_drake.actions import ACTION_SIZE
 from mimictouch_drake.panda import PegBottomOffset
+from mimictouch_drake.policies.scripted import ScriptedInsertion
 from mimictouch_drake.scenario import Scenario
 from mimictouch_drake.systems.action_composer import ActionComposer
 from mimictouch_drake.systems.differential_ik import MakeDifferentialIK
 from mimictouch_drake.systems.pose_target_integrator import PoseTargetIntegrator
-from mimictouch_drake.policies.scripted import ScriptedInsertion
 
 
 def MakeScriptedInsertion(scenario: Scenario) -> ScriptedInsertion:

@@ -6,21 +6,20 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import ConstantVectorSource
 
 from mimictouch_drake.controller import MakeController
 from mimictouch_drake.data.raw_streams import RawStreams
 from mimictouch_drake.panda import FINGER_BODIES, X_EP, X_HE
-from mimictouch_drake.world import FIXTURES
 from mimictouch_drake.scenario import Scenario
-from mimictouch_drake.world import FixturePose
 from mimictouch_drake.station import MakeStation
 from mimictouch_drake.success import EvaluateInsertion, InsertionOutcome
 from mimictouch_drake.systems.contact_force_on_body import ContactForceOnBody
 from mimictouch_drake.systems.sensor_logger import SensorLogger
+from mimictouch_drake.world import FIXTURES, FixturePose
 
 
 def ConnectStationAndController(builder: DiagramBuilder, station: Diagram, controller: Diagram,

@@ -6,6 +6,7 @@ import csv
 
 import numpy as np
 import pytest
+from test_rollouts import _descent, _trajectory
 
 from mimictouch_drake.data.dataset import write_dataset
 from mimictouch_drake.eval.ablation import RunAblation
@@ -13,8 +14,6 @@ from mimictouch_drake.eval.offline import ABLATION_WEIGHTS, offline_mse
 from mimictouch_drake.learning.encoders import Encoders
 from mimictouch_drake.policies.knn.library import DemoLibrary
 from mimictouch_drake.scenario import LoadScenario
-
-from test_rollouts import _descent, _trajectory
 
 
 def _sensed(traj, seed):

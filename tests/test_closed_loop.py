@@ -7,10 +7,10 @@ import pytest
 from pydrake.systems.framework import EventStatus
 
 from mimictouch_drake.eval.rollouts import RolloutScenario
+from mimictouch_drake.policies.open_loop import OpenLoopPolicy
 from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.simulation import InsertionEpisode
 from mimictouch_drake.systems.differential_ik import POSITION_MARGIN
-from mimictouch_drake.policies.open_loop import OpenLoopPolicy
 
 
 def _record(episode: InsertionEpisode, also=None):
@@ -73,11 +73,11 @@ def test_the_knn_controller_acts_only_at_policy_steps_from_what_the_station_sens
     """The whole controller (encoders, kNN, composer, integrator, IK) on the station's tactile
     image and audio window: its action changes only at 15 Hz steps, and it is the library's
     prediction for what the encoders make of the station's outputs at that step."""
+    from test_rollouts import _descent, _trajectory
+
     from mimictouch_drake.learning.encoders import Encoders
     from mimictouch_drake.policies.knn.library import DemoLibrary
     from mimictouch_drake.policies.knn.system import MakeKnnPolicy
-
-    from test_rollouts import _descent, _trajectory
 
     traj = _trajectory(_descent(n=10, step=0.006))
     rng = np.random.default_rng(0)

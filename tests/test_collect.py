@@ -4,12 +4,12 @@ first."""
 from __future__ import annotations
 
 import pytest
+from test_dataset import make_traj
 
 from mimictouch_drake.data.dataset import DatasetError, read_dataset
 from mimictouch_drake.demos import collect
 from mimictouch_drake.demos.teleop import DemoResult
 from mimictouch_drake.scenario import LoadScenario
-from test_dataset import make_traj
 
 
 @pytest.fixture

@@ -10,10 +10,10 @@ import pytest
 from pydrake.common.value import Value
 from pydrake.systems.analysis import Simulator
 
-from mimictouch_drake.cli import main
 from mimictouch_drake.bench.episode import BenchEpisode
-from mimictouch_drake.hardware.panda_command_guard import PandaPositionCommand
 from mimictouch_drake.bench.sim_panda_driver import SimPandaDriver
+from mimictouch_drake.cli import main
+from mimictouch_drake.hardware.panda_command_guard import PandaPositionCommand
 from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.simulation import InsertionEpisode
 

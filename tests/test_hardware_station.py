@@ -22,8 +22,8 @@ from mimictouch_drake.hardware.audio_sources import AudioQueue, SoundDeviceAudio
 from mimictouch_drake.hardware.frame_sources import CameraFrames, FrameQueue
 from mimictouch_drake.hardware.panda_command_guard import PandaPositionCommand, UnsafeCommandError
 from mimictouch_drake.scenario import LoadScenario
-from mimictouch_drake.world import ComputeStartState
 from mimictouch_drake.station import MakeStation
+from mimictouch_drake.world import ComputeStartState
 
 MEMQ = "{hardware: {lcm_url: 'memq://', panda: {clock: simulation}}}"
 

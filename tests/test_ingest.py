@@ -7,6 +7,7 @@ import cv2
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from synthetic_recordings import synthesize_recording
 
 from mimictouch_drake.cli import main
 from mimictouch_drake.data.dataset import read_dataset
@@ -14,7 +15,6 @@ from mimictouch_drake.demos import aruco
 from mimictouch_drake.demos.alignment import interpolate_poses
 from mimictouch_drake.demos.calibration import make_transform, transform_error
 from mimictouch_drake.demos.ingest import MarkerNotFoundWarning, RecordingError, ingest_recording
-from synthetic_recordings import synthesize_recording
 
 INTRINSICS = aruco.CameraIntrinsics(fx=300.0, fy=300.0, cx=160.0, cy=120.0, marker_length_m=0.04)
 

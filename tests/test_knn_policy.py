@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pydrake.common.value import Value
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, LogVectorOutput, Sine
-from pydrake.common.value import Value
 from pydrake.systems.sensors import ImageRgb8U
 
 from mimictouch_drake.data.dataset import Trajectory

@@ -12,14 +12,19 @@ from pydrake.systems.analysis import Simulator
 
 from mimictouch_drake.actions import DeltaPoseBetween
 from mimictouch_drake.data.dataset import Trajectory, write_dataset
-from mimictouch_drake.eval.rollouts import (Evaluate, FailureReason, ReadOutcomesCsv, RolloutScenario,
-                                           WilsonInterval)
-from mimictouch_drake.policies.factory import PolicySpec
+from mimictouch_drake.eval.rollouts import (
+    Evaluate,
+    FailureReason,
+    ReadOutcomesCsv,
+    RolloutScenario,
+    WilsonInterval,
+)
 from mimictouch_drake.eval.shifts import EvaluateShifts
-from mimictouch_drake.scenario import LoadScenario
-from mimictouch_drake.world import StartPose
-from mimictouch_drake.success import InsertionOutcome
+from mimictouch_drake.policies.factory import PolicySpec
 from mimictouch_drake.policies.open_loop import OpenLoopPolicy
+from mimictouch_drake.scenario import LoadScenario
+from mimictouch_drake.success import InsertionOutcome
+from mimictouch_drake.world import StartPose
 
 
 def _trajectory(poses, rate_hz=15.0) -> Trajectory:

@@ -7,9 +7,8 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from mimictouch_drake.actions import ApplyDeltaPose, DeltaPoseBetween
-from mimictouch_drake.world import FIXTURES
 from mimictouch_drake.scenario import LoadScenario, Scenario, ScenarioError
-from mimictouch_drake.world import FixturePose, StartPose
+from mimictouch_drake.world import FIXTURES, FixturePose, StartPose
 
 SHIFTS = {"Shift": [0.008, 0, 0], "ShiftMinusX": [-0.008, 0, 0], "ShiftPlusY": [0, 0.008, 0],
           "ShiftMinusY": [0, -0.008, 0]}

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from mimictouch_drake.data.raw_streams import LoadRawStreams, RawStreams, RawStreamsError
-from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.data.sensor_files import SaveSensorFiles
+from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.simulation import InsertionEpisode
 
 

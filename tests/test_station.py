@@ -14,12 +14,11 @@ from pydrake.systems.framework import LeafSystem, PortDataType
 
 from mimictouch_drake.controller import MakeController
 from mimictouch_drake.panda import PegBottomOffset
-from mimictouch_drake.world import FIXTURES
 from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.simulation import InsertionEpisode, MakeInsertionDiagram
-from mimictouch_drake.world import FixturePose, StartPose
 from mimictouch_drake.station import MakeStation
 from mimictouch_drake.success import EvaluateInsertion
+from mimictouch_drake.world import FIXTURES, FixturePose, StartPose
 
 SCENARIO_NAMES = ["Default", "Shift", "Tilt10", "Tilt20", "TwoStage", "Rigid", "Soft", "Assembly"]
 POLICY_RATE = 15.0  # Hz, the paper's; the scenarios' default
@@ -479,8 +478,10 @@ def test_residual_actions_never_exceed_their_limits(scenario_file):
     the offline action plus the paper's limits (0.15 cm per axis, 3 degrees per angle)."""
     from pydrake.systems.framework import LeafSystem
 
-    from mimictouch_drake.systems.action_composer import (RESIDUAL_ROTATION_LIMIT,
-                                                          RESIDUAL_TRANSLATION_LIMIT)
+    from mimictouch_drake.systems.action_composer import (
+        RESIDUAL_ROTATION_LIMIT,
+        RESIDUAL_TRANSLATION_LIMIT,
+    )
 
     class Greedy(LeafSystem):
         def __init__(self):

@@ -20,17 +20,20 @@ from pydrake.geometry import CollisionFilterDeclaration
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import (AddMultibodyPlant, CalcContactFrictionFromSurfaceProperties,
-                                     ExternallyAppliedSpatialForce)
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    CalcContactFrictionFromSurfaceProperties,
+    ExternallyAppliedSpatialForce,
+)
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from mimictouch_drake import MODELS_DIR
 from mimictouch_drake.panda import HAND_URDF, X_EP, X_HE, GraspFingerPosition
 from mimictouch_drake.scenario import LoadScenario
-from mimictouch_drake.systems.gripper_driver import GripperDriver
-from mimictouch_drake.sensors.tactile.sensor import TactileSensor, TactileSensorConfig
 from mimictouch_drake.sensors.tactile.rendering import NoiseBank
+from mimictouch_drake.sensors.tactile.sensor import TactileSensor, TactileSensorConfig
+from mimictouch_drake.systems.gripper_driver import GripperDriver
 
 PEG_SDF = MODELS_DIR / "pegs" / "peg.sdf"
 PAD_BODY = "panda_leftfinger"

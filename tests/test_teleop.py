@@ -36,9 +36,9 @@ def test_hand_guiding_is_faster_than_the_spacemouse_and_both_record_at_5_hz(scen
 def test_hand_guiding_feels_the_rim_and_the_spacemouse_does_not(scenario_file):
     """Both operators believe the hole 4.5 mm off where it is (2.5 mm is the clearance), so
     the peg lands on the rim: the hand-guided operator feels it and searches; the mouse pushes."""
+    from mimictouch_drake.demos.teleop_operator import HAND_GUIDED, SPACEMOUSE, TeleopOperator
     from mimictouch_drake.panda import PegBottomOffset
     from mimictouch_drake.simulation import InsertionEpisode
-    from mimictouch_drake.demos.teleop_operator import HAND_GUIDED, SPACEMOUSE, TeleopOperator
 
     phases = {}
     for name, preset in (("hand", HAND_GUIDED), ("mouse", SPACEMOUSE)):

@@ -18,9 +18,9 @@ from __future__ import annotations
 import pytest
 
 from mimictouch_drake.eval.rollouts import Evaluate
-from mimictouch_drake.policies.factory import PolicySpec
 from mimictouch_drake.eval.serial_plot import TrendCorrelation
 from mimictouch_drake.eval.shifts import EvaluateShifts, HumanDemoLibrary
+from mimictouch_drake.policies.factory import PolicySpec
 from mimictouch_drake.scenario import LoadScenario
 
 DEMOS, ROLLOUTS, FIRST_SEED = 12, 8, 0

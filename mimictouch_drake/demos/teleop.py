@@ -15,10 +15,10 @@ import numpy as np
 
 from mimictouch_drake.data.dataset import Trajectory
 from mimictouch_drake.demos.alignment import make_trajectory
+from mimictouch_drake.demos.teleop_operator import HAND_GUIDED, SPACEMOUSE, TeleopOperator
 from mimictouch_drake.panda import PegBottomOffset
 from mimictouch_drake.scenario import Scenario
 from mimictouch_drake.simulation import InsertionEpisode
-from mimictouch_drake.demos.teleop_operator import HAND_GUIDED, SPACEMOUSE, TeleopOperator
 
 TELEOP_RATE_HZ = 5.0  # the paper records teleoperated demos at 5 Hz
 USABLE_ACTIONS = 100  # the paper's usability rule: done within 100 recorded actions

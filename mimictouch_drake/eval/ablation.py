@@ -17,8 +17,8 @@ from pathlib import Path
 
 from mimictouch_drake.eval.offline import ABLATION_WEIGHTS
 from mimictouch_drake.eval.rollouts import Evaluate
-from mimictouch_drake.policies.factory import PolicySpec
 from mimictouch_drake.files import WriteAtomically
+from mimictouch_drake.policies.factory import PolicySpec
 from mimictouch_drake.scenario import Scenario
 
 

@@ -29,9 +29,9 @@ from typing import TYPE_CHECKING
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from mimictouch_drake.files import WriteAtomically
-from mimictouch_drake.world import FIXTURES
 from mimictouch_drake.policies.factory import MakePolicy, PolicySpec
 from mimictouch_drake.scenario import Scenario
+from mimictouch_drake.world import FIXTURES
 
 if TYPE_CHECKING:
     from pydrake.geometry import Meshcat

@@ -12,8 +12,8 @@ from typing import TYPE_CHECKING
 from mimictouch_drake import INSERTION_SCENARIOS
 from mimictouch_drake.eval.rollouts import Evaluate, Evaluation
 from mimictouch_drake.policies.factory import PolicySpec
-from mimictouch_drake.world import SHIFT_SCENARIOS
 from mimictouch_drake.scenario import LoadScenario
+from mimictouch_drake.world import SHIFT_SCENARIOS
 
 if TYPE_CHECKING:
     from mimictouch_drake.learning.encoders import Encoders

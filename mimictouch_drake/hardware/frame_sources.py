@@ -18,7 +18,6 @@ import numpy as np
 from mimictouch_drake.hardware.config import GelSightCameraConfig
 
 
-
 class FrameSource(Protocol):
     """What the GelSight camera system reads frames from."""
 

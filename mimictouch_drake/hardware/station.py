@@ -23,14 +23,13 @@ from __future__ import annotations
 
 import numpy as np
 from drake import lcmt_panda_status, lcmt_schunk_wsg_command, lcmt_schunk_wsg_status
+from pydrake.lcm import DrakeLcmInterface
 from pydrake.manipulation import PandaStatusReceiver, SchunkWsgStatusReceiver
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
 from pydrake.systems.primitives import MatrixGain, Multiplexer
-
-from pydrake.lcm import DrakeLcmInterface
-from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.analysis import Simulator
 
 from mimictouch_drake.hardware.audio_sources import AudioSource, OpenAudioSource
 from mimictouch_drake.hardware.config import HardwareConfig

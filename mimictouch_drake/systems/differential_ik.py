@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.multibody.inverse_kinematics import (DifferentialInverseKinematicsIntegrator,
-                                                  DifferentialInverseKinematicsParameters)
+from pydrake.multibody.inverse_kinematics import (
+    DifferentialInverseKinematicsIntegrator,
+    DifferentialInverseKinematicsParameters,
+)
 
 from mimictouch_drake.panda import EE_FRAME, MakeArmControlPlant, RobotConfig
 

@@ -12,9 +12,9 @@ from mimictouch_drake.demos.human.config import HumanDemoConfig
 from mimictouch_drake.demos.human.station import HAND_BODY, MakeHumanStation
 from mimictouch_drake.demos.human.strategy import DONE, GIVE_UP
 from mimictouch_drake.panda import X_EP, X_HE
-from mimictouch_drake.world import FIXTURES
 from mimictouch_drake.scenario import Scenario
 from mimictouch_drake.success import EvaluateInsertion
+from mimictouch_drake.world import FIXTURES
 
 
 def _contact_phase(results, peg_geometries, fixture_geometries, X_WF, p_WB, r_hole,

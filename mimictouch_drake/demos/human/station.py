@@ -30,16 +30,15 @@ from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
 from mimictouch_drake import MODELS_DIR
 from mimictouch_drake.demos.human.config import HumanDemoConfig
+from mimictouch_drake.demos.human.demonstrator import HumanDemonstrator
 from mimictouch_drake.demos.human.style import KIND_NAMES, draw_kind, draw_style
 from mimictouch_drake.panda import PEG_RADIUS, X_EP, X_HE, GraspFingerPosition, PegBottomOffset
-from mimictouch_drake.world import FIXTURES
 from mimictouch_drake.scenario import Scenario
-from mimictouch_drake.world import PEG_SDF, X_W_TABLE, FixturePose, StartPose
 from mimictouch_drake.station import AddSensorSystems
 from mimictouch_drake.systems.end_effector_pose import EndEffectorPose
 from mimictouch_drake.systems.gripper_driver import GripperDriver
-from mimictouch_drake.demos.human.demonstrator import HumanDemonstrator
 from mimictouch_drake.systems.sensor_logger import SensorLogger
+from mimictouch_drake.world import FIXTURES, PEG_SDF, X_W_TABLE, FixturePose, StartPose
 
 HUMAN_URDF = MODELS_DIR / "human" / "human_hand.urdf"
 CHAIN_JOINTS = ["human_x", "human_y", "human_z", "human_yaw", "human_pitch", "human_roll"]

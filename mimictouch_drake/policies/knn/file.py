@@ -19,8 +19,8 @@ import numpy as np
 
 from mimictouch_drake.files import CheckFormat, WriteAtomically
 from mimictouch_drake.learning.action_mse import ACTION_SIZE
-from mimictouch_drake.policies.knn.search import Projection
 from mimictouch_drake.policies.knn.keys import MODALITIES, POSE_SIZE
+from mimictouch_drake.policies.knn.search import Projection
 
 FORMAT = "mimictouch_drake.demo_library"
 SCHEMA_VERSION = 3  # 2: the pose key's rotation is the tilt (no twist); 3: the demos' rate

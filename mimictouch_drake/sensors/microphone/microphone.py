@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from mimictouch_drake.sensors.microphone.config import ContactMicrophoneConfig
-from mimictouch_drake.sensors.microphone.sound_synthesizer import ContactSoundSynthesizer
 from mimictouch_drake.sensors.microphone.fixture_contact_sampler import FixtureContactSampler
+from mimictouch_drake.sensors.microphone.sound_synthesizer import ContactSoundSynthesizer
 
 if TYPE_CHECKING:
     import numpy as np
