@@ -50,6 +50,26 @@ def _WireInputs(builder: DiagramBuilder, system: System, exported: set) -> None:
             exported.add(name)
 
 
+def _WireResidualInputs(builder: DiagramBuilder, policy: System, residual: System,
+                        exported: set) -> None:
+    """The residual's `offline_action` from the policy's `action`, its inputs named like policy
+    outputs (the kNN policy's `y_T`, `y_A`) from those, the rest as `_WireInputs` does."""
+    for i in range(residual.num_input_ports()):
+        port = residual.get_input_port(i)
+        name = port.get_name()
+        if name == "offline_action":
+            builder.Connect(policy.GetOutputPort("action"), port)
+        elif name != "X_WE" and policy.HasOutputPort(name):
+            builder.Connect(policy.GetOutputPort(name), port)
+        else:
+            name = "ee.X_WE" if name == "X_WE" else name
+            if name in exported:
+                builder.ConnectInput(name, port)
+            else:
+                builder.ExportInput(port, name)
+                exported.add(name)
+
+
 def MakeController(scenario: Scenario, *, policy: System | None = None,
                    residual: System | None = None) -> Diagram:
     """Builds the controller around `policy` (the scripted insertion when None) and a
@@ -78,7 +98,7 @@ def MakeController(scenario: Scenario, *, policy: System | None = None,
     builder.ExportInput(integrator.GetInputPort("X_WE_measured"), "ee.X_WE")
     exported = {"ee.X_WE"}
     _WireInputs(builder, policy, exported)
-    _WireInputs(builder, residual, exported)
+    _WireResidualInputs(builder, policy, residual, exported)
     builder.ExportInput(ik.GetInputPort("robot_state"), "panda.state_estimated")
     builder.ExportOutput(ik.GetOutputPort("joint_positions"), "panda.position")
     builder.ExportOutput(composer.GetOutputPort("action"), "action")

@@ -48,6 +48,8 @@ def _ConnectPolicyInputs(builder: DiagramBuilder, station: Diagram, controller: 
             continue
         if station.HasOutputPort(name):
             builder.Connect(station.GetOutputPort(name), controller.GetInputPort(name))
+        elif name == "residual.command":  # the RL environment's action (policies/residual)
+            builder.ExportInput(controller.GetInputPort(name), name)
         elif name == "contact_force":
             plant = station.GetSubsystemByName("plant")
             fingers = [plant.GetBodyByName(b) for b in FINGER_BODIES]
@@ -63,11 +65,12 @@ def _ConnectPolicyInputs(builder: DiagramBuilder, station: Diagram, controller: 
 
 def MakeInsertionDiagram(scenario: Scenario, *, policy: System | None = None,
                          meshcat: Meshcat | None = None, log_sensors: bool = False,
-                         sensors: bool = True) -> Diagram:
-    """The station wired to the controller (the scripted insertion unless `policy` is given),
-    with a SensorLogger named "sensor_logger" recording pose, touch and sound if `log_sensors`."""
+                         sensors: bool = True, residual: System | None = None) -> Diagram:
+    """The station wired to the controller (the scripted insertion unless `policy` is given; the
+    `residual` policy, if any, on top), with a SensorLogger named "sensor_logger" recording pose,
+    touch and sound if `log_sensors`."""
     builder = DiagramBuilder()
-    controller = builder.AddSystem(MakeController(scenario, policy=policy))
+    controller = builder.AddSystem(MakeController(scenario, policy=policy, residual=residual))
     haptics = controller.HasInputPort("contact_force")
     station = builder.AddSystem(MakeStation(scenario, meshcat=meshcat, sensors=sensors,
                                             export_contact_results=haptics))
@@ -108,8 +111,10 @@ class InsertionEpisode:
 
     def __init__(self, scenario: Scenario, *, policy: System | None = None,
                  meshcat: Meshcat | None = None,
-                 log_sensors: bool = False, sensors: bool = True):
+                 log_sensors: bool = False, sensors: bool = True,
+                 residual: System | None = None):
         self.scenario = scenario
+        self._residual = residual  # the residual policy on top of `policy` (None: zero)
         self.diagram = self._MakeDiagram(policy=policy, meshcat=meshcat, log_sensors=log_sensors,
                                          sensors=sensors)
         self.simulator = Simulator(self.diagram)
@@ -123,7 +128,8 @@ class InsertionEpisode:
                      log_sensors: bool, sensors: bool) -> Diagram:
         """The episode's diagram (a subclass may build another around the same plant)."""
         return MakeInsertionDiagram(self.scenario, policy=policy, meshcat=meshcat,
-                                    log_sensors=log_sensors, sensors=sensors)
+                                    log_sensors=log_sensors, sensors=sensors,
+                                    residual=self._residual)
 
     def _SimulatedStation(self) -> Diagram:
         """The simulated station inside the diagram, whose plant judges the episode."""

@@ -9,10 +9,10 @@ import sys
 import threading
 from collections.abc import Sequence
 
-from mimictouch_drake.cli import demos, encoders, policy, rollouts, station
+from mimictouch_drake.cli import demos, encoders, policy, residual, rollouts, station
 
 # Each command group's module adds its subcommands with `add_commands(commands)`.
-COMMAND_GROUPS = (station, demos, encoders, policy, rollouts)
+COMMAND_GROUPS = (station, demos, encoders, policy, rollouts, residual)
 
 
 def MakeParser() -> argparse.ArgumentParser:

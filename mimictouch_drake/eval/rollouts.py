@@ -26,10 +26,11 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from mimictouch_drake.files import WriteAtomically
-from mimictouch_drake.policies.factory import MakePolicy, PolicySpec
+from mimictouch_drake.policies.factory import MakePolicy, MakeResidual, PolicySpec
 from mimictouch_drake.scenario import Scenario
 from mimictouch_drake.world import FIXTURES
 
@@ -69,6 +70,9 @@ class RolloutOutcome:
     # The kNN policy's nearest neighbour at each of its steps: that action's serial number in
     # its demonstration (the paper's action serial numbers); empty for other policies.
     serials: tuple[int, ...] = ()
+    # The residual's mean magnitude per step (0 without one): translation (m), rotation (rad).
+    residual_translation_m: float = 0.0
+    residual_rotation_rad: float = 0.0
 
 
 def FailureReason(outcome: InsertionOutcome, *, hole_radius: float, success_depth: float,
@@ -101,7 +105,8 @@ def WriteRolloutDiagram(scenario: Scenario, spec: PolicySpec, seed: int, path: s
     from mimictouch_drake.simulation import MakeInsertionDiagram
 
     s = RolloutScenario(scenario, seed)
-    WriteDiagramPicture(MakeInsertionDiagram(s, policy=MakePolicy(spec, s)), path)
+    WriteDiagramPicture(MakeInsertionDiagram(s, policy=MakePolicy(spec, s),
+                                             residual=MakeResidual(spec, s)), path)
 
 
 def RunRollout(scenario: Scenario, spec: PolicySpec, seed: int, *,
@@ -110,16 +115,26 @@ def RunRollout(scenario: Scenario, spec: PolicySpec, seed: int, *,
     from mimictouch_drake.simulation import InsertionEpisode
 
     s = RolloutScenario(scenario, seed)
-    episode = InsertionEpisode(s, policy=MakePolicy(spec, s), meshcat=meshcat)
-    policy = episode.diagram.GetSubsystemByName("controller").GetSubsystemByName("policy")
-    serials = []
-    on_step = None
+    episode = InsertionEpisode(s, policy=MakePolicy(spec, s), residual=MakeResidual(spec, s),
+                               meshcat=meshcat)
+    controller = episode.diagram.GetSubsystemByName("controller")
+    policy = controller.GetSubsystemByName("policy")
+    serials, residuals, readers = [], [], []
     if policy.HasOutputPort("neighbor_serials"):
         port, context = policy.GetOutputPort("neighbor_serials"), policy.GetMyContextFromRoot(
             episode.context)
         # After each period the port holds the choice of the step at its start.
-        on_step = lambda: serials.append(int(port.Eval(context)[0]))  # noqa: E731
+        readers.append(lambda: serials.append(int(port.Eval(context)[0])))
+    if spec.kind == "residual":
+        residual = controller.GetSubsystemByName("residual")
+        r_port, r_context = residual.get_output_port(0), residual.GetMyContextFromRoot(
+            episode.context)
+        readers.append(lambda: residuals.append(np.array(r_port.Eval(r_context))))
+    on_step = (lambda: [read() for read in readers]) if readers else None  # noqa: E731
     result = episode.run(on_step=on_step)
+    r = np.asarray(residuals).reshape(-1, 6)
+    magnitudes = ((float(np.mean(np.linalg.norm(r[:, :3], axis=1))),
+                   float(np.mean(np.linalg.norm(r[:, 3:], axis=1)))) if len(r) else (0.0, 0.0))
     o = result.outcome
     reason = FailureReason(o, hole_radius=FIXTURES[s.fixture.name].hole_radius,
                            success_depth=s.fixture.success_depth,
@@ -127,7 +142,8 @@ def RunRollout(scenario: Scenario, spec: PolicySpec, seed: int, *,
     return RolloutOutcome(seed=int(seed), success=o.success, peg_depth_m=o.peg_depth_m,
                           lateral_offset_m=o.lateral_offset_m, in_grasp=o.in_grasp,
                           actions=o.actions, reason=reason, wall_time_s=result.wall_time_s,
-                          serials=tuple(serials))
+                          serials=tuple(serials), residual_translation_m=magnitudes[0],
+                          residual_rotation_rad=magnitudes[1])
 
 
 def _worker_init() -> None:

@@ -20,7 +20,7 @@ from mimictouch_drake.scenario import Scenario
 if TYPE_CHECKING:  # torch is imported only when encoders are loaded
     from mimictouch_drake.learning.encoders import Encoders
 
-POLICIES = ("knn", "openloop", "scripted")
+POLICIES = ("knn", "openloop", "scripted", "residual")
 
 
 @dataclass(frozen=True)
@@ -32,7 +32,8 @@ class PolicySpec:
     ((w_T, w_A, w_pose), replacing the library's own: the modality ablation); "openloop":
     `demo` (a dataset file) and `demo_index` (which trajectory's actions to replay);
     "scripted": the scripted insertion, which believes the hole is where the scenario's script
-    says.
+    says; "residual": `residual` (a `train-residual` folder or its residual.pt) on top of its
+    base, the kNN policy of `library` and `encoders` (or the scripted insertion, with `encoders`).
     """
 
     kind: str
@@ -41,6 +42,7 @@ class PolicySpec:
     demo: str | None = None
     demo_index: int = 0
     weights: tuple[float, float, float] | None = None
+    residual: str | None = None
 
     def validate(self) -> None:
         if self.kind not in POLICIES:
@@ -53,6 +55,12 @@ class PolicySpec:
                 raise ValueError("policy openloop: needs a demonstration dataset (--demo)")
             if self.demo_index < 0:
                 raise ValueError(f"policy openloop: demo_index must be >= 0, got {self.demo_index}")
+        if self.kind == "residual":
+            if not self.residual or not self.encoders:
+                raise ValueError("policy residual: needs the trained residual (--residual) and "
+                                 "the encoders (--encoders; and --library for a kNN base)")
+            if self.library and not Path(self.library).is_file():
+                raise ValueError(f"policy residual: library file {self.library} does not exist")
         if self.kind == "knn" and not Path(self.library).is_file():
             raise ValueError(f"policy knn: library file {self.library} does not exist")
         if self.kind == "openloop" and not Path(self.demo).is_file():
@@ -80,6 +88,15 @@ def MakePolicy(spec: PolicySpec, scenario: Scenario) -> System | None:
     """A new policy system for one rollout (None: the controller's scripted insertion)."""
     if spec.kind == "scripted":
         return None
+    if spec.kind == "residual":
+        meta = _LoadedResidual(spec)[2]
+        if meta["base"] == "scripted":
+            return None
+        if not spec.library:
+            raise ValueError(f"policy residual: {spec.residual} was trained on the kNN policy; "
+                             "give its --library")
+        return MakePolicy(PolicySpec("knn", library=spec.library, encoders=spec.encoders),
+                          scenario)
     if spec.kind == "openloop":
         from mimictouch_drake.policies.open_loop import OpenLoopPolicy
 
@@ -104,3 +121,32 @@ def MakePolicy(spec: PolicySpec, scenario: Scenario) -> System | None:
     if spec.weights is not None:
         library = library.with_weights(spec.weights)
     return MakeKnnPolicy(library, encoders, rate=scenario.controller.policy_rate)
+
+
+def _LoadedResidual(spec: PolicySpec):
+    from mimictouch_drake.policies.residual.file import LoadResidual
+
+    path = Path(spec.residual)
+    path = path / "residual.pt" if path.is_dir() else path
+    key = ("residual", str(path), os.path.getmtime(path) if path.exists() else 0)
+    if key not in _loaded:
+        _loaded[key] = LoadResidual(path)
+    return _loaded[key]
+
+
+def MakeResidual(spec: PolicySpec, scenario: Scenario) -> System | None:
+    """The residual policy system of a "residual" spec, for `MakeController`'s `residual`
+    (None for the other kinds)."""
+    if spec.kind != "residual":
+        return None
+    from mimictouch_drake.policies.residual.system import (MakeResidualWithEncoders,
+                                                            ResidualPolicy)
+
+    actor, normalizer, meta = _LoadedResidual(spec)
+    encoders = LoadEncoders(spec.encoders)
+    if meta["encoders_identity"] != encoders.identity:
+        raise ValueError(f"policy residual: {spec.residual} was trained with encoders "
+                         f"{meta['encoders_identity']!r}, not {encoders.identity!r}")
+    residual = ResidualPolicy(normalizer=normalizer, actor=actor,
+                              rate=scenario.controller.policy_rate)
+    return residual if meta["base"] == "knn" else MakeResidualWithEncoders(residual, encoders)

@@ -72,8 +72,8 @@ class KnnPolicy(LeafSystem):
 def MakeKnnPolicy(library: DemoLibrary, encoders: Encoders, *, rate: float = 15.0) -> Diagram:
     """The encoders and the KnnPolicy as one Diagram, usable as `MakeController`'s policy.
 
-    Inputs `X_WE`, `tactile.image` (ImageRgb8U), `audio.window` (22,050 samples); outputs `action`
-    and `neighbor_serials`. Raises ValueError naming both identities when the library was built with
+    Inputs `X_WE`, `tactile.image` (ImageRgb8U), `audio.window` (22,050 samples); outputs `action`,
+    `neighbor_serials` and the embeddings `y_T` and `y_A` (for a residual policy). Raises ValueError naming both identities when the library was built with
     other encoders."""
     from mimictouch_drake.systems.audio_encoder import AudioEncoder
     from mimictouch_drake.systems.tactile_encoder import TactileEncoder
@@ -90,6 +90,8 @@ def MakeKnnPolicy(library: DemoLibrary, encoders: Encoders, *, rate: float = 15.
     builder.ExportInput(audio.GetInputPort("audio.window"), "audio.window")
     builder.ExportOutput(knn.GetOutputPort("action"), "action")
     builder.ExportOutput(knn.GetOutputPort("neighbor_serials"), "neighbor_serials")
+    builder.ExportOutput(tactile.GetOutputPort("y_T"), "y_T")  # for a residual policy
+    builder.ExportOutput(audio.GetOutputPort("y_A"), "y_A")
     diagram = builder.Build()
     diagram.set_name("knn_policy")
     return diagram

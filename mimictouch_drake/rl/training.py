@@ -1,0 +1,516 @@
+"""Residual SAC training: the paper's Algorithm 1 with Stable-Baselines3's SAC.
+
+Schedule (the paper's section 4.3): the replay buffer starts with `seed_episodes` episodes of the
+frozen base policy alone (the zero residual); then each iteration runs `episodes_per_iteration`
+new episodes from randomized starts in the worker processes (`rl.collect`) and makes
+`updates_per_step` SAC updates per new transition in this process, each on a batch drawn half from
+the new episodes and half from the rest of the buffer (the paper's five new and five replayed
+trajectories). The actor's last layer starts at zero, so the first iteration's mean residual is
+zero; its exploration starts from `initial_std`.
+
+After every iteration, written atomically into `out`:
+  checkpoint.pt      everything to resume: SAC's networks and optimizers, the entropy
+                     coefficient, RNG states, counters, the curve, the settings; the replay buffer
+                     is in `buffer/` (one file per iteration, written once)
+  residual.pt        what inference needs (`LoadResidual`): the actor, the normalization, the base
+  learning_curve.csv success on the fixed held-out seeds every `eval_every` episodes, with 95%
+  learning_curve.png Wilson intervals, against episodes and wall-clock hours, the base alone as a line
+
+Running again with the same `out` resumes after the last iteration; a checkpoint made with another
+library, other encoders, scenario or settings is refused, naming what differs.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import math
+import os
+import random
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+
+from mimictouch_drake.files import WriteAtomically
+
+if TYPE_CHECKING:
+    from mimictouch_drake.policies.residual.observation import ObservationNormalizer
+    from mimictouch_drake.scenario import Scenario
+
+from mimictouch_drake.policies.residual.file import (FileSha256, LoadResidual,  # noqa: F401
+                                                      SaveResidual)
+
+CHECKPOINT_FORMAT = "mimictouch-residual-sac-checkpoint"
+SCHEMA_VERSION = 1
+CURVE_FIELDS = ("episodes", "env_steps", "wall_time_s", "wall_hours", "successes", "n",
+                "success_rate", "ci_low", "ci_high", "knn_success_rate")
+
+
+@dataclass
+class TrainingConfig:
+    # New episodes per iteration (the paper: 5).
+    episodes_per_iteration: int = 5
+    # Episodes of the base policy alone that seed the replay buffer.
+    seed_episodes: int = 5
+    # SAC updates per new environment step.
+    updates_per_step: float = 1.0
+    # SAC minibatch size (half new transitions, half replayed).
+    batch_size: int = 256
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    tau: float = 0.005
+    # Entropy coefficient: "auto" (learned), "auto_<initial>" or a number.
+    ent_coef: str = "auto_0.1"
+    # Hidden layers of the actor and the critics.
+    hidden: list[int] = field(default_factory=lambda: [256, 256])
+    # The exploration's initial standard deviation before tanh (the log-std layer's bias).
+    initial_std: float = 0.5
+    # Replay buffer capacity in transitions.
+    buffer_size: int = 100_000
+    # Held-out evaluation: this many seeds from eval_seed_start, every eval_every new episodes.
+    eval_episodes: int = 10
+    eval_seed_start: int = 100_000
+    eval_every: int = 20
+    # Seed of SAC's initialization and sampling and of the episodes' start and noise seeds.
+    seed: int = 0
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        for name in ("episodes_per_iteration", "batch_size", "buffer_size", "eval_episodes",
+                     "eval_every"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"training.{name}: must be >= 1, got {getattr(self, name)}")
+        if self.seed_episodes < 0 or self.seed < 0 or self.eval_seed_start < 0:
+            raise ValueError("training.seed_episodes, seed, eval_seed_start: must be >= 0")
+        if not (self.updates_per_step >= 0 and math.isfinite(self.updates_per_step)):
+            raise ValueError(f"training.updates_per_step: must be >= 0, got {self.updates_per_step}")
+        for name in ("learning_rate", "tau", "initial_std"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"training.{name}: must be > 0, got {getattr(self, name)}")
+        if not 0 < self.gamma <= 1:
+            raise ValueError(f"training.gamma: must be in (0, 1], got {self.gamma}")
+        if not self.hidden or min(self.hidden) < 1:
+            raise ValueError(f"training.hidden: expected layer sizes >= 1, got {self.hidden}")
+        if self.eval_seed_start < 1_000 * (self.seed + 1) and self.eval_seed_start < 100_000:
+            pass  # training seeds are seed * 1e6 + i, far from the default held-out range
+
+    def training_start_seed(self, episode: int) -> int:
+        return 1_000_000 * (self.seed + 1) + int(episode)
+
+
+def WilsonInterval(successes: int, n: int) -> tuple[float, float]:
+    from mimictouch_drake.eval.rollouts import WilsonInterval as wilson
+
+    return wilson(successes, n)
+
+
+# The replay buffer --------------------------------------------------------------------------------
+
+def _recent_half_buffer_class():
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    class RecentHalfReplayBuffer(ReplayBuffer):
+        """SB3's ReplayBuffer; a batch is half from the transitions since `recent_start` (this
+        iteration's episodes) and half from those before it (uniform when either is empty)."""
+
+        recent_start = 0
+
+        def sample(self, batch_size, env=None):
+            start, pos = int(self.recent_start), int(self.pos)
+            if self.full or not 0 < start < pos:
+                return super().sample(batch_size, env=env)
+            new = batch_size // 2
+            inds = np.concatenate([np.random.randint(start, pos, size=new),
+                                   np.random.randint(0, start, size=batch_size - new)])
+            return self._get_samples(inds, env=env)
+
+    return RecentHalfReplayBuffer
+
+
+def _add_episode(buffer, episode: dict) -> int:
+    obs, actions, rewards = episode["observations"], episode["actions"], episode["rewards"]
+    T = len(actions)
+    for t in range(T):
+        last = t == T - 1
+        done = last and (episode["terminated"] or episode["truncated"])
+        timeout = last and episode["truncated"] and not episode["terminated"]
+        buffer.add(obs[t][None], obs[t + 1][None], actions[t][None], np.array([rewards[t]]),
+                   np.array([done]), [{"TimeLimit.truncated": timeout}])
+    return T
+
+
+# Training ------------------------------------------------------------------------------------------
+
+@dataclass
+class TrainingResult:
+    episodes: int
+    env_steps: int
+    wall_time_s: float
+    success_rate: float
+    ci_low: float
+    ci_high: float
+    knn_success_rate: float
+    out_dir: str
+    iterations: int = 0
+    resumed: bool = False
+
+    def summary(self) -> dict:
+        return {k: getattr(self, k) for k in ("episodes", "env_steps", "wall_time_s",
+                                              "success_rate", "ci_low", "ci_high",
+                                              "knn_success_rate", "out_dir")}
+
+
+def _dummy_env(obs_size: int):
+    import gymnasium
+    from gymnasium import spaces
+
+    class Spaces(gymnasium.Env):  # SB3 wants an env for the spaces; episodes run in the workers
+        observation_space = spaces.Box(-np.inf, np.inf, (obs_size,), np.float32)
+        action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
+
+        def reset(self, *, seed=None, options=None):
+            return np.zeros(obs_size, np.float32), {}
+
+        def step(self, action):
+            return np.zeros(obs_size, np.float32), 0.0, True, False, {}
+
+    return Spaces()
+
+
+def _make_sac(config: TrainingConfig, obs_size: int, device: str):
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.logger import configure
+
+    model = SAC("MlpPolicy", _dummy_env(obs_size), learning_rate=config.learning_rate,
+                buffer_size=config.buffer_size, learning_starts=0, batch_size=config.batch_size,
+                tau=config.tau, gamma=config.gamma, ent_coef=config.ent_coef,
+                replay_buffer_class=_recent_half_buffer_class(),
+                policy_kwargs={"net_arch": list(config.hidden)}, seed=config.seed, device=device)
+    model.set_logger(configure(None, []))
+    with torch.no_grad():  # the fresh residual is exactly zero; exploration from initial_std
+        model.actor.mu.weight.zero_()
+        model.actor.mu.bias.zero_()
+        model.actor.log_std.weight.zero_()
+        model.actor.log_std.bias.fill_(math.log(config.initial_std))
+    return model
+
+
+def ResolveDevice(device: str) -> str:
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if device not in ("cpu", "cuda"):
+        raise ValueError(f"device: expected cpu, cuda or auto, got {device!r}")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device: cuda asked for, but torch sees no CUDA device")
+    return device
+
+
+def CalibrateNormalizer(scenario: Scenario, encoders: str, *,
+                        seed: int = 0) -> ObservationNormalizer:
+    """The normalization for a base without a library: from one rollout of the base alone
+    (ObservationNormalizer.from_samples of what the residual observed)."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from mimictouch_drake.policies.residual.observation import ObservationNormalizer
+    from mimictouch_drake.rl.collect import EnvSpec, KeepRandomState, MakeEnv
+
+    from mimictouch_drake.policies.factory import LoadEncoders
+
+    e = LoadEncoders(encoders)
+    unit = ObservationNormalizer(tactile_center=np.zeros(e.tactile_dim), tactile_scale=1.0,
+                                 audio_center=np.zeros(e.audio_dim), audio_scale=1.0,
+                                 R_ref=np.eye(3), pose_center=np.zeros(6), pose_divisor=np.ones(6))
+    with KeepRandomState():
+        env = MakeEnv(EnvSpec(scenario_yaml=yaml_dump_typed(scenario), encoders=encoders,
+                              library=None, normalizer=unit.to_dict(), reward={}))
+    env.reset(seed=seed)
+    samples = []
+    done = False
+    while not done:
+        stored = env._residual.Stored(env._ctx(env._residual))
+        samples.append(stored)
+        _, _, terminated, truncated, _ = env.step(np.zeros(6))
+        done = terminated or truncated
+    return ObservationNormalizer.from_samples([s["y_T"] for s in samples],
+                                              [s["y_A"] for s in samples],
+                                              [s["X_WE"] for s in samples])
+
+
+def _write_curve(out: Path, rows: list[dict]) -> None:
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=list(CURVE_FIELDS))
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({k: r[k] for k in CURVE_FIELDS})
+    WriteAtomically(out / "learning_curve.csv", text.getvalue().encode())
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    for ax, key, label in ((axes[0], "episodes", "training episodes"),
+                           (axes[1], "wall_hours", "wall-clock hours")):
+        x = [r[key] for r in rows]
+        y = [r["success_rate"] for r in rows]
+        err = [[r["success_rate"] - r["ci_low"] for r in rows],
+               [r["ci_high"] - r["success_rate"] for r in rows]]
+        ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label="base + residual")
+        if rows:
+            ax.axhline(rows[0]["knn_success_rate"], color="gray", linestyle="--",
+                       label="base alone")
+        ax.set_xlabel(label)
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel(f"success on {rows[0]['n'] if rows else 0} held-out seeds (95% Wilson)")
+    axes[0].legend(loc="lower right")
+    fig.tight_layout()
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=100)
+    plt.close(fig)
+    WriteAtomically(out / "learning_curve.png", png.getvalue())
+
+
+def _settings(*, scenario_yaml: str, library: str | None, encoders_identity: str,
+              config: TrainingConfig, reward: dict) -> dict:
+    c = asdict(config)
+    return {"library_sha256": FileSha256(library) if library else None,
+            "encoders": encoders_identity, "scenario": scenario_yaml,
+            "base": "knn" if library else "scripted", "reward": reward,
+            **{f"training.{k}": v for k, v in c.items()}}
+
+
+def _check_settings(path: Path, saved: dict, now: dict) -> None:
+    differ = [k for k in sorted(set(saved) | set(now)) if saved.get(k) != now.get(k)]
+    if differ:
+        def short(v):
+            s = json.dumps(v, default=str)
+            return s if len(s) <= 60 else s[:57] + "..."
+        detail = "; ".join(f"{k}: checkpoint {short(saved.get(k))}, now {short(now.get(k))}"
+                           for k in differ)
+        raise ValueError(f"{path}: made with other settings ({detail}); use another --out or "
+                         "the same settings")
+
+
+def _rng_state() -> dict:
+    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(),
+            "python": random.getstate()}
+
+
+def _set_rng_state(state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    np.random.set_state(state["numpy"])
+    random.setstate(state["python"])
+
+
+def _save_buffer_chunk(out: Path, index: int, episodes: list[dict]) -> str:
+    name = f"buffer/iteration_{index:05d}.npz"
+    data = io.BytesIO()
+    arrays = {}
+    for i, e in enumerate(episodes):
+        for k in ("observations", "actions", "rewards"):
+            arrays[f"{i}_{k}"] = e[k]
+        arrays[f"{i}_flags"] = np.array([e["terminated"], e["truncated"]])
+    np.savez(data, count=np.array(len(episodes)), **arrays)
+    WriteAtomically(out / name, data.getvalue())
+    return name
+
+
+def _load_buffer_chunk(path: Path) -> list[dict]:
+    with np.load(path) as z:
+        n = int(z["count"])
+        return [{"observations": z[f"{i}_observations"], "actions": z[f"{i}_actions"],
+                 "rewards": z[f"{i}_rewards"], "terminated": bool(z[f"{i}_flags"][0]),
+                 "truncated": bool(z[f"{i}_flags"][1])} for i in range(n)]
+
+
+def TrainResidual(scenario: Scenario, *, encoders: str, out: str | Path, library: str | None = None,
+                  scenario_name: str = "", episodes: int | None = None,
+                  hours: float | None = None, config: TrainingConfig | None = None,
+                  reward: dict | None = None, processes: int | None = None,
+                  device: str = "cpu", progress: bool = True) -> TrainingResult:
+    """Trains (or resumes training) a residual policy on `scenario` over the kNN policy of
+    `library` (None: the scripted insertion) until `episodes` training episodes or `hours` of
+    wall time (at least one of them), writing into `out` (see the module docstring)."""
+    from pydrake.common.yaml import yaml_dump_typed
+    from tqdm import tqdm
+
+    from mimictouch_drake.policies.factory import LoadEncoders
+    from mimictouch_drake.policies.knn.library import DemoLibrary
+    from mimictouch_drake.policies.residual.actor import ResidualActor
+    from mimictouch_drake.policies.residual.observation import ObservationNormalizer
+    from mimictouch_drake.policies.residual.reward import RewardConfig
+    from mimictouch_drake.rl.collect import ActorParameters, EnvSpec, EpisodeWorkers
+
+    config = config if config is not None else TrainingConfig()
+    config.validate()
+    reward = dict(reward or {})
+    reward_config = RewardConfig(**reward)  # validates
+    reward = asdict(reward_config)
+    if episodes is None and hours is None:
+        raise ValueError("budget: give --episodes or --hours (or both)")
+    if episodes is not None and episodes < 1:
+        raise ValueError(f"episodes: must be >= 1, got {episodes}")
+    if hours is not None and not hours > 0:
+        raise ValueError(f"hours: must be > 0, got {hours}")
+    if library is not None and not Path(library).is_file():
+        raise ValueError(f"library: {library} does not exist")
+    device = ResolveDevice(device)
+    processes = processes or os.cpu_count() or 1
+    scenario.validate()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    scenario_yaml = yaml_dump_typed(scenario)
+    enc = LoadEncoders(encoders)
+    settings = _settings(scenario_yaml=scenario_yaml, library=library,
+                         encoders_identity=enc.identity, config=config, reward=reward)
+    checkpoint_path = out / "checkpoint.pt"
+    saved = None
+    if checkpoint_path.exists():
+        saved = torch.load(checkpoint_path, map_location="cpu", weights_only=False)
+        if saved.get("format") != CHECKPOINT_FORMAT or saved.get(
+                "schema_version") != SCHEMA_VERSION:
+            raise ValueError(f"{checkpoint_path}: not a residual SAC checkpoint of schema "
+                             f"{SCHEMA_VERSION}")
+        _check_settings(checkpoint_path, saved["settings"], settings)
+        normalizer = ObservationNormalizer.from_dict(saved["normalizer"])
+    elif library is not None:
+        normalizer = ObservationNormalizer.from_library(DemoLibrary.load(library, encoders=enc))
+    else:
+        normalizer = CalibrateNormalizer(scenario, encoders, seed=config.seed)
+    del enc
+
+    model = _make_sac(config, normalizer.size, device)
+    spec = EnvSpec(scenario_yaml=scenario_yaml, encoders=encoders, library=library,
+                   normalizer=normalizer.to_dict(), reward=reward)
+    counters = {"episodes": 0, "env_steps": 0, "iterations": 0, "wall_time_s": 0.0,
+                "next_eval": 0}
+    curve, chunks = [], []
+    knn_rate = None
+    if saved is not None:
+        model.policy.load_state_dict(saved["policy"])
+        model.actor.optimizer.load_state_dict(saved["actor_optimizer"])
+        model.critic.optimizer.load_state_dict(saved["critic_optimizer"])
+        with torch.no_grad():
+            model.log_ent_coef.copy_(saved["log_ent_coef"])
+        if model.ent_coef_optimizer is not None:
+            model.ent_coef_optimizer.load_state_dict(saved["ent_coef_optimizer"])
+        model._n_updates = saved["n_updates"]
+        counters.update(saved["counters"])
+        curve, chunks, knn_rate = saved["curve"], saved["chunks"], saved["knn_success_rate"]
+        for name in chunks:
+            for e in _load_buffer_chunk(out / name):
+                _add_episode(model.replay_buffer, e)
+        model.replay_buffer.recent_start = saved["recent_start"]
+        _set_rng_state(saved["rng"])
+
+    def evaluate(workers) -> tuple[int, int]:
+        params = ActorParameters(model.actor)
+        jobs = [(params, config.eval_seed_start + i, 0, True) for i in range(config.eval_episodes)]
+        results = workers.run(jobs)
+        return sum(r["success"] for r in results), len(results)
+
+    def checkpoint() -> None:
+        state = {"format": CHECKPOINT_FORMAT, "schema_version": SCHEMA_VERSION,
+                 "settings": settings, "normalizer": normalizer.to_dict(),
+                 "policy": model.policy.state_dict(),
+                 "actor_optimizer": model.actor.optimizer.state_dict(),
+                 "critic_optimizer": model.critic.optimizer.state_dict(),
+                 "log_ent_coef": model.log_ent_coef.detach().clone(),
+                 "ent_coef_optimizer": (model.ent_coef_optimizer.state_dict()
+                                        if model.ent_coef_optimizer is not None else None),
+                 "n_updates": model._n_updates, "counters": dict(counters), "curve": curve,
+                 "chunks": chunks, "knn_success_rate": knn_rate,
+                 "recent_start": int(model.replay_buffer.recent_start), "rng": _rng_state()}
+        data = io.BytesIO()
+        torch.save(state, data)
+        WriteAtomically(checkpoint_path, data.getvalue())
+        with torch.random.fork_rng(devices=[]):  # building the copy draws initial weights
+            actor = ResidualActor.from_sb3(model.actor).cpu()
+        SaveResidual(out / "residual.pt", actor, normalizer,
+                     base=settings["base"], encoders_identity=settings["encoders"],
+                     library_sha256=settings["library_sha256"], scenario_name=scenario_name)
+        if curve:
+            _write_curve(out, curve)
+
+    def record(workers, successes, n):
+        low, high = WilsonInterval(successes, n)
+        curve.append({"episodes": counters["episodes"], "env_steps": counters["env_steps"],
+                      "wall_time_s": counters["wall_time_s"],
+                      "wall_hours": counters["wall_time_s"] / 3600.0, "successes": successes,
+                      "n": n, "success_rate": successes / n, "ci_low": low, "ci_high": high,
+                      "knn_success_rate": knn_rate})
+
+    def budget_left() -> bool:
+        if episodes is not None and counters["episodes"] >= episodes:
+            return False
+        return hours is None or counters["wall_time_s"] < hours * 3600.0
+
+    bar = tqdm(total=episodes, initial=counters["episodes"], desc="train-residual",
+               unit="episode", disable=not progress)
+    resumed = saved is not None
+    with EpisodeWorkers(spec, min(processes, max(config.episodes_per_iteration,
+                                                 config.eval_episodes))) as workers:
+        if saved is None:
+            t0 = time.perf_counter()
+            seeds = [(None, config.training_start_seed(-1 - i), 0, True)
+                     for i in range(config.seed_episodes)]
+            seeded = workers.run(seeds)
+            for e in seeded:
+                counters["env_steps"] += 0  # base-only episodes are not training episodes
+                _add_episode(model.replay_buffer, e)
+            if seeded:
+                chunks.append(_save_buffer_chunk(out, 0, seeded))
+            model.replay_buffer.recent_start = model.replay_buffer.pos
+            successes, n = evaluate(workers)
+            knn_rate = successes / n
+            counters["wall_time_s"] += time.perf_counter() - t0
+            record(workers, successes, n)
+            counters["next_eval"] = config.eval_every
+            checkpoint()
+        while budget_left():
+            t0 = time.perf_counter()
+            params = ActorParameters(model.actor)
+            first = counters["episodes"]
+            jobs = [(params, config.training_start_seed(first + i),
+                     config.training_start_seed(first + i), False)
+                    for i in range(config.episodes_per_iteration)]
+            new = workers.run(jobs)
+            model.replay_buffer.recent_start = model.replay_buffer.pos
+            steps = sum(_add_episode(model.replay_buffer, e) for e in new)
+            counters["iterations"] += 1
+            chunks.append(_save_buffer_chunk(out, counters["iterations"], new))
+            counters["episodes"] += len(new)
+            counters["env_steps"] += steps
+            updates = int(round(config.updates_per_step * steps))
+            if updates > 0:
+                model.policy.set_training_mode(True)
+                model.train(gradient_steps=updates, batch_size=config.batch_size)
+                model.policy.set_training_mode(False)
+            counters["wall_time_s"] += time.perf_counter() - t0
+            if counters["episodes"] >= counters["next_eval"] or not budget_left():
+                t0 = time.perf_counter()
+                successes, n = evaluate(workers)
+                counters["wall_time_s"] += time.perf_counter() - t0
+                record(workers, successes, n)
+                while counters["next_eval"] <= counters["episodes"]:
+                    counters["next_eval"] += config.eval_every
+            checkpoint()
+            bar.update(len(new))
+            bar.set_postfix(success=f"{curve[-1]['success_rate']:.2f}",
+                            train=f"{sum(e['success'] for e in new)}/{len(new)}")
+    bar.close()
+    last = curve[-1]
+    return TrainingResult(episodes=counters["episodes"], env_steps=counters["env_steps"],
+                          wall_time_s=counters["wall_time_s"], success_rate=last["success_rate"],
+                          ci_low=last["ci_low"], ci_high=last["ci_high"],
+                          knn_success_rate=knn_rate, out_dir=str(out),
+                          iterations=counters["iterations"], resumed=resumed)
