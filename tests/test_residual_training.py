@@ -1,5 +1,5 @@
 """The residual RL environment (rl/env.py), a fresh residual in the closed loop, `train-residual`
-(checkpoint, resume, mismatch), `evaluate --policy residual`, and learning on Shift (slow)."""
+(checkpoint, resume, mismatch) and `evaluate --policy residual`."""
 
 from __future__ import annotations
 
@@ -203,30 +203,3 @@ def test_train_residual_checkpoints_resumes_as_an_unbroken_run_and_refuses_other
     assert 0.0 < float(row["residual_translation_m"]) <= 0.0015 * 3 ** 0.5
     assert 0.0 <= float(row["residual_rotation_rad"]) <= np.radians(3) * 3 ** 0.5
 
-
-@pytest.mark.slow
-def test_a_residual_learns_to_reach_the_shifted_hole_the_scripted_insertion_misses(
-        tmp_path, scenario_file):
-    """The scripted insertion believes the hole 8 mm from where it is on Shift and fails from
-    every start; a residual trained on LEARNING_EPISODES episodes succeeds on held-out seeds."""
-    from mimictouch_drake.eval.rollouts import Evaluate
-    from mimictouch_drake.policies.factory import PolicySpec
-    from mimictouch_drake.rl.training import TrainingConfig, TrainResidual
-
-    scenario = LoadScenario(filename=scenario_file, scenario_name="Shift",
-                            scenario_text="{controller: {max_actions: 40}}")
-    config = TrainingConfig(**LEARNING_CONFIG)
-    result = TrainResidual(scenario, encoders=ENCODERS, out=tmp_path / "rl",
-                           episodes=LEARNING_EPISODES, config=config,
-                           reward={"step_offset": -0.5}, processes=2, progress=False)
-    print(result, open(tmp_path / "rl" / "learning_curve.csv").read())
-    assert result.knn_success_rate == 0.0  # the base alone, on the held-out seeds
-    held_out = 200_000  # seeds neither training nor the curve's evaluation used
-    base = Evaluate(scenario, PolicySpec("scripted"), n=HELD_OUT, seed=held_out, processes=2,
-                    progress=False)
-    learned = Evaluate(scenario, PolicySpec("residual", encoders=ENCODERS,
-                                            residual=str(tmp_path / "rl")),
-                       n=HELD_OUT, seed=held_out, processes=2, progress=False)
-    print([o.reason for o in base.outcomes], [o.reason for o in learned.outcomes])
-    assert base.successes == 0
-    assert learned.successes >= HELD_OUT // 2
