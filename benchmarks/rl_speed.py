@@ -44,6 +44,7 @@ def main() -> None:
     parser.add_argument("--scenario_name", default="Default")
     parser.add_argument("--max_actions", type=int, default=100)
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads of the updates")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     logging.getLogger("drake").setLevel(logging.ERROR)
@@ -77,7 +78,7 @@ def main() -> None:
     resets = [r["reset_time_s"] for r in results]
     step_time = np.mean([(r["wall_time_s"] - r["reset_time_s"]) / r["steps"] for r in results])
 
-    torch.set_num_threads(os.cpu_count() or 1)
+    torch.set_num_threads(args.threads)
     model = _make_sac(TrainingConfig(), normalizer.size, args.device)
     rng = np.random.default_rng(0)
     for _ in range(2_000):
@@ -97,7 +98,8 @@ def main() -> None:
                "worker_startup_s": startup,
                "successes": sum(r["success"] for r in results),
                "sac_update_s": update, "sac_update_per_env_step_s": update,
-               "device": args.device, "observation_size": normalizer.size}
+               "device": args.device, "threads": args.threads,
+               "observation_size": normalizer.size}
     print(f"residual env ({figures['base']} base, {args.scenario_name}): reset "
           f"{1000 * figures['reset_time_s']:.0f} ms (max {1000 * figures['reset_time_max_s']:.0f}),"
           f" step {1000 * step_time:.0f} ms; {args.episodes} episodes ({steps} steps) in "

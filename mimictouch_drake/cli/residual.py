@@ -39,7 +39,7 @@ def _train_residual(args: argparse.Namespace) -> int:
                            scenario_name=args.scenario_name, out=args.out,
                            episodes=args.episodes, hours=args.hours, config=config,
                            reward={"step_offset": args.reward_offset},
-                           processes=args.processes, device=args.device,
+                           processes=args.processes, device=args.device, threads=args.threads,
                            progress=not args.no_progress)
     s = result.summary()
     print(f"train-residual on {args.scenario_name}: {s['episodes']} episodes, {s['env_steps']} "
@@ -82,6 +82,8 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
                     "core)")
     tr.add_argument("--device", default="cpu", choices=["cpu", "cuda", "auto"],
                     help="device of the SAC updates (default cpu)")
+    tr.add_argument("--threads", type=int, default=1, help="torch threads of the SAC updates "
+                    "on the CPU (default 1: more were 17x slower on a loaded 2-core machine)")
     tr.add_argument("--seed", type=int, default=0, help="seed of SAC and of the episodes")
     tr.add_argument("--no_progress", action="store_true", help="no progress bar")
     add_json_argument(tr)

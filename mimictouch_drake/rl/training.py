@@ -336,19 +336,16 @@ def TrainResidual(scenario: Scenario, *, encoders: str, out: str | Path, library
                   scenario_name: str = "", episodes: int | None = None,
                   hours: float | None = None, config: TrainingConfig | None = None,
                   reward: dict | None = None, processes: int | None = None,
-                  device: str = "cpu", progress: bool = True) -> TrainingResult:
+                  device: str = "cpu", threads: int = 1,
+                  progress: bool = True) -> TrainingResult:
     """Trains (or resumes training) a residual policy on `scenario` over the kNN policy of
     `library` (None: the scripted insertion) until `episodes` training episodes or `hours` of
-    wall time (at least one of them), writing into `out` (see the module docstring)."""
-    from pydrake.common.yaml import yaml_dump_typed
-    from tqdm import tqdm
+    wall time (at least one of them), writing into `out` (see the module docstring).
 
-    from mimictouch_drake.policies.factory import LoadEncoders
-    from mimictouch_drake.policies.knn.library import DemoLibrary
-    from mimictouch_drake.policies.residual.actor import ResidualActor
-    from mimictouch_drake.policies.residual.observation import ObservationNormalizer
+    `threads`: torch's threads for the SAC updates on the CPU. 1 by default: on this 2-core
+    machine, loaded by other work, an update took 48 ms at one thread and 827 ms at two (OpenMP's
+    threads wait for each other when one of them is not scheduled)."""
     from mimictouch_drake.policies.residual.reward import RewardConfig
-    from mimictouch_drake.rl.collect import ActorParameters, EnvSpec, EpisodeWorkers
 
     config = config if config is not None else TrainingConfig()
     config.validate()
@@ -364,6 +361,31 @@ def TrainResidual(scenario: Scenario, *, encoders: str, out: str | Path, library
     if library is not None and not Path(library).is_file():
         raise ValueError(f"library: {library} does not exist")
     device = ResolveDevice(device)
+    if threads < 1:
+        raise ValueError(f"threads: must be >= 1, got {threads}")
+    previous = torch.get_num_threads()
+    torch.set_num_threads(int(threads))
+    try:
+        return _Train(scenario, encoders=encoders, out=out, library=library,
+                      scenario_name=scenario_name, episodes=episodes, hours=hours, config=config,
+                      reward=reward, processes=processes, device=device, progress=progress)
+    finally:
+        torch.set_num_threads(previous)
+
+
+def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str | None,
+           scenario_name: str, episodes: int | None, hours: float | None,
+           config: TrainingConfig, reward: dict, processes: int | None, device: str,
+           progress: bool) -> TrainingResult:
+    from pydrake.common.yaml import yaml_dump_typed
+    from tqdm import tqdm
+
+    from mimictouch_drake.policies.factory import LoadEncoders
+    from mimictouch_drake.policies.knn.library import DemoLibrary
+    from mimictouch_drake.policies.residual.actor import ResidualActor
+    from mimictouch_drake.policies.residual.observation import ObservationNormalizer
+    from mimictouch_drake.rl.collect import ActorParameters, EnvSpec, EpisodeWorkers
+
     processes = processes or os.cpu_count() or 1
     scenario.validate()
     out = Path(out)
