@@ -156,7 +156,8 @@ def _train(out, episodes, *extra):
                  "--scenario_name", "Shift", "--scenario_text", "{controller: {max_actions: 4}}",
                  "--out", str(out), "--episodes", str(episodes), "--episodes_per_iteration", "1",
                  "--seed_episodes", "1", "--eval_episodes", "1", "--eval_every", "1",
-                 "--batch_size", "8", "--processes", "1", "--no_progress", "--json", *extra])
+                 "--batch_size", "8", "--critic_burn_in_updates", "2", "--processes", "1",
+                 "--no_progress", "--json", *extra])
 
 
 def _curve(out):
@@ -203,3 +204,24 @@ def test_train_residual_checkpoints_resumes_as_an_unbroken_run_and_refuses_other
     assert 0.0 < float(row["residual_translation_m"]) <= 0.0015 * 3 ** 0.5
     assert 0.0 <= float(row["residual_rotation_rad"]) <= np.radians(3) * 3 ** 0.5
 
+
+
+def test_critic_burn_in_moves_the_critics_and_leaves_the_actor_as_it_was():
+    from mimictouch_drake.rl.training import TrainingConfig, _make_sac, _TrainCriticsOnly
+
+    model = _make_sac(TrainingConfig(hidden=[16]), 10, "cpu")
+    rng = np.random.default_rng(0)
+    for _ in range(64):
+        obs = rng.normal(size=(1, 10)).astype(np.float32)
+        model.replay_buffer.add(obs, obs, rng.uniform(-1, 1, (1, 6)).astype(np.float32),
+                                np.array([rng.normal()]), np.array([False]), [{}])
+    actor = {k: v.clone() for k, v in model.actor.state_dict().items()}
+    critic = {k: v.clone() for k, v in model.critic.state_dict().items()}
+    entropy = model.log_ent_coef.detach().clone()
+    _TrainCriticsOnly(model, 5, 16)
+    assert all(torch.equal(v, model.actor.state_dict()[k]) for k, v in actor.items())
+    assert torch.equal(entropy, model.log_ent_coef.detach())
+    assert any(not torch.equal(v, model.critic.state_dict()[k]) for k, v in critic.items())
+    assert float(model.actor.mu.bias.detach().abs().max()) == 0.0  # the fresh residual: zero
+    model.train(gradient_steps=5, batch_size=16)
+    assert float(model.actor.mu.bias.detach().abs().max()) > 0.0

@@ -18,7 +18,7 @@ def _train_residual(args: argparse.Namespace) -> int:
         raise ValueError("train-residual: needs --encoders (the residual observes y_T and y_A)")
     overrides = {k: getattr(args, k) for k in ("episodes_per_iteration", "seed_episodes",
                                                "eval_episodes", "eval_every", "batch_size",
-                                               "updates_per_step")
+                                               "updates_per_step", "critic_burn_in_updates")
                  if getattr(args, k) is not None}
     config = TrainingConfig(seed=args.seed, **overrides)
     if args.graphviz:
@@ -75,6 +75,8 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     tr.add_argument("--batch_size", type=int, help="SAC minibatch (default 256)")
     tr.add_argument("--updates_per_step", type=float,
                     help="SAC updates per new environment step (default 1)")
+    tr.add_argument("--critic_burn_in_updates", type=int,
+                    help="first SAC updates that train the critics only (default 1000)")
     tr.add_argument("--reward_offset", type=float, default=0.0,
                     help="added to the reward of every unsuccessful step (default 0, the paper's "
                     "formula; -0.5 makes succeeding sooner pay more: README, Residual SAC)")

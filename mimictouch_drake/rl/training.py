@@ -71,6 +71,11 @@ class TrainingConfig:
     hidden: list[int] = field(default_factory=lambda: [256, 256])
     # The exploration's initial standard deviation before tanh (the log-std layer's bias).
     initial_std: float = 0.5
+    # SAC updates that train the critics only (the actor and the entropy coefficient stay as
+    # they are), as residual policy learning's burn-in: the fresh critics' random slope in the
+    # action otherwise drags the actor's mean off in one direction (measured: +0.3 to +0.5 in roll
+    # and yaw after the first iteration on Shift).
+    critic_burn_in_updates: int = 1000
     # Replay buffer capacity in transitions.
     buffer_size: int = 100_000
     # Held-out evaluation: this many seeds from eval_seed_start, every eval_every new episodes.
@@ -88,6 +93,9 @@ class TrainingConfig:
                      "eval_every"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"training.{name}: must be >= 1, got {getattr(self, name)}")
+        if self.critic_burn_in_updates < 0:
+            raise ValueError("training.critic_burn_in_updates: must be >= 0, got "
+                             f"{self.critic_burn_in_updates}")
         if self.seed_episodes < 0 or self.seed < 0 or self.eval_seed_start < 0:
             raise ValueError("training.seed_episodes, seed, eval_seed_start: must be >= 0")
         if not (self.updates_per_step >= 0 and math.isfinite(self.updates_per_step)):
@@ -201,6 +209,25 @@ def _make_sac(config: TrainingConfig, obs_size: int, device: str):
         model.actor.log_std.weight.zero_()
         model.actor.log_std.bias.fill_(math.log(config.initial_std))
     return model
+
+
+def _TrainCriticsOnly(model, updates: int, batch_size: int) -> None:
+    """`updates` SAC updates of the critics alone: the actor's and the entropy coefficient's
+    weights and optimizer states are put back after SB3's update."""
+    import copy
+
+    kept = (copy.deepcopy(model.actor.state_dict()),
+            copy.deepcopy(model.actor.optimizer.state_dict()),
+            model.log_ent_coef.detach().clone(),
+            copy.deepcopy(model.ent_coef_optimizer.state_dict())
+            if model.ent_coef_optimizer is not None else None)
+    model.train(gradient_steps=updates, batch_size=batch_size)
+    model.actor.load_state_dict(kept[0])
+    model.actor.optimizer.load_state_dict(kept[1])
+    with torch.no_grad():
+        model.log_ent_coef.copy_(kept[2])
+    if kept[3] is not None:
+        model.ent_coef_optimizer.load_state_dict(kept[3])
 
 
 def ResolveDevice(device: str) -> str:
@@ -513,10 +540,13 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
             counters["episodes"] += len(new)
             counters["env_steps"] += steps
             updates = int(round(config.updates_per_step * steps))
-            if updates > 0:
-                model.policy.set_training_mode(True)
-                model.train(gradient_steps=updates, batch_size=config.batch_size)
-                model.policy.set_training_mode(False)
+            burn_in = min(updates, max(0, config.critic_burn_in_updates - model._n_updates))
+            model.policy.set_training_mode(True)
+            if burn_in > 0:
+                _TrainCriticsOnly(model, burn_in, config.batch_size)
+            if updates - burn_in > 0:
+                model.train(gradient_steps=updates - burn_in, batch_size=config.batch_size)
+            model.policy.set_training_mode(False)
             counters["wall_time_s"] += time.perf_counter() - t0
             if counters["episodes"] >= counters["next_eval"] or not budget_left():
                 t0 = time.perf_counter()
