@@ -225,3 +225,39 @@ def test_critic_burn_in_moves_the_critics_and_leaves_the_actor_as_it_was():
     assert float(model.actor.mu.bias.detach().abs().max()) == 0.0  # the fresh residual: zero
     model.train(gradient_steps=5, batch_size=16)
     assert float(model.actor.mu.bias.detach().abs().max()) > 0.0
+
+
+# The learning test's budget: measured on Shift (40 actions, the scripted base, random-cpu-0
+# encoders, reward offset -0.5, exploration std 0.3, 1000 critic-only updates first), the
+# deterministic residual made 0/4 on the held-out seeds after 8, 16 and 24 training episodes and
+# 4/4 after 32.
+LEARNING_EPISODES = 32
+HELD_OUT = 4
+
+
+@pytest.mark.slow
+def test_a_residual_learns_to_reach_the_shifted_hole_the_scripted_insertion_misses(
+        tmp_path, scenario_file):
+    """The scripted insertion believes the hole 8 mm from where it is on Shift and fails from
+    every start; a residual trained on LEARNING_EPISODES episodes succeeds on held-out starts, and
+    the ResidualPolicy in the controller (`evaluate --policy residual`) does what the environment
+    measured."""
+    from mimictouch_drake.eval.rollouts import Evaluate
+    from mimictouch_drake.policies.factory import PolicySpec
+    from mimictouch_drake.rl.training import TrainingConfig, TrainResidual
+
+    scenario = LoadScenario(filename=scenario_file, scenario_name="Shift",
+                            scenario_text="{controller: {max_actions: 40}}")
+    config = TrainingConfig(episodes_per_iteration=4, seed_episodes=2, eval_episodes=HELD_OUT,
+                            eval_every=LEARNING_EPISODES, initial_std=0.3)
+    result = TrainResidual(scenario, encoders=ENCODERS, out=tmp_path / "rl",
+                           episodes=LEARNING_EPISODES, config=config,
+                           reward={"step_offset": -0.5}, processes=2, progress=False)
+    print(result)
+    assert result.knn_success_rate == 0.0  # the scripted insertion alone, on the held-out starts
+    assert result.success_rate >= 0.5
+    learned = Evaluate(scenario, PolicySpec("residual", encoders=ENCODERS,
+                                            residual=str(tmp_path / "rl")),
+                       n=HELD_OUT, seed=config.eval_seed_start, processes=2, progress=False)
+    print([o.reason for o in learned.outcomes])
+    assert learned.successes == round(result.success_rate * HELD_OUT)
