@@ -55,8 +55,7 @@ def main() -> None:
     from mimictouch_drake.policies.knn.library import DemoLibrary
     from mimictouch_drake.policies.residual.observation import ObservationNormalizer
     from mimictouch_drake.rl.collect import EnvSpec, EpisodeWorkers
-    from mimictouch_drake.rl.training import (CalibrateNormalizer, TrainingConfig,
-                                              _make_sac)
+    from mimictouch_drake.rl.training import CalibrateNormalizer, TrainingConfig, _make_sac
 
     scenario = LoadScenario(filename=INSERTION_SCENARIOS, scenario_name=args.scenario_name,
                             scenario_text="{controller: {max_actions: %d}}" % args.max_actions)

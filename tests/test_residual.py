@@ -143,8 +143,8 @@ def test_without_an_actor_the_residual_is_the_scaled_command():
 
 
 def test_sb3_actor_weights_copy_into_the_inference_actor():
-    from stable_baselines3.sac.policies import Actor
     from gymnasium import spaces
+    from stable_baselines3.sac.policies import Actor
     from torch import nn
 
     obs_space = spaces.Box(-np.inf, np.inf, (10,), np.float32)

@@ -125,8 +125,8 @@ def test_a_fresh_residual_gives_the_knn_rollout(tmp_path, encoders, scenario_fil
     from mimictouch_drake.policies.factory import PolicySpec
     from mimictouch_drake.policies.knn.library import DemoLibrary
     from mimictouch_drake.policies.residual.actor import ResidualActor
-    from mimictouch_drake.policies.residual.observation import ObservationNormalizer
     from mimictouch_drake.policies.residual.file import FileSha256, SaveResidual
+    from mimictouch_drake.policies.residual.observation import ObservationNormalizer
 
     library = _synthetic_library(tmp_path / "library.npz", encoders)
     normalizer = ObservationNormalizer.from_library(DemoLibrary.load(library))

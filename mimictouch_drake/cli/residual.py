@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import argparse
 
-from mimictouch_drake.cli.common import (ENCODERS_HELP, add_json_argument, add_scenario_arguments,
-                                         load_scenario, print_json)
+from mimictouch_drake.cli.common import (
+    ENCODERS_HELP,
+    add_json_argument,
+    add_scenario_arguments,
+    load_scenario,
+    print_json,
+)
 
 
 def _train_residual(args: argparse.Namespace) -> int:
@@ -23,10 +28,10 @@ def _train_residual(args: argparse.Namespace) -> int:
     config = TrainingConfig(seed=args.seed, **overrides)
     if args.graphviz:
         from mimictouch_drake.graphviz import WriteDiagramPicture
-        from mimictouch_drake.policies.residual.observation import ObservationNormalizer
-        from mimictouch_drake.rl.env import ResidualEnv
         from mimictouch_drake.policies.factory import LoadEncoders
         from mimictouch_drake.policies.knn.library import DemoLibrary
+        from mimictouch_drake.policies.residual.observation import ObservationNormalizer
+        from mimictouch_drake.rl.env import ResidualEnv
 
         encoders = LoadEncoders(args.encoders)
         library = DemoLibrary.load(args.library, encoders=encoders) if args.library else None

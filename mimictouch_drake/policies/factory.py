@@ -139,8 +139,7 @@ def MakeResidual(spec: PolicySpec, scenario: Scenario) -> System | None:
     (None for the other kinds)."""
     if spec.kind != "residual":
         return None
-    from mimictouch_drake.policies.residual.system import (MakeResidualWithEncoders,
-                                                            ResidualPolicy)
+    from mimictouch_drake.policies.residual.system import MakeResidualWithEncoders, ResidualPolicy
 
     actor, normalizer, meta = _LoadedResidual(spec)
     encoders = LoadEncoders(spec.encoders)

@@ -22,24 +22,34 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-
-import gymnasium
 from typing import TYPE_CHECKING
 
+import gymnasium
 import numpy as np
-from numpy.typing import ArrayLike
 from gymnasium import spaces
+from numpy.typing import ArrayLike
 
 from mimictouch_drake.actions import ACTION_SIZE
 from mimictouch_drake.panda import HAND_BODY, X_EP
 from mimictouch_drake.policies.residual.actor import RESIDUAL_LIMITS, ScaleResidual
 from mimictouch_drake.policies.residual.observation import ObservationNormalizer
-from mimictouch_drake.policies.residual.reward import (AxisAngle, Blocked, BlockingPenalty,
-                                                        DistanceReward, GaussianKL,
-                                                        NeighbourGaussian, OrientationReward,
-                                                        Reward, RewardConfig, SlipPenalty)
-from mimictouch_drake.policies.residual.system import (COMMAND_PORT, MakeResidualWithEncoders,
-                                                        ResidualPolicy)
+from mimictouch_drake.policies.residual.reward import (
+    AxisAngle,
+    Blocked,
+    BlockingPenalty,
+    DistanceReward,
+    GaussianKL,
+    NeighbourGaussian,
+    OrientationReward,
+    Reward,
+    RewardConfig,
+    SlipPenalty,
+)
+from mimictouch_drake.policies.residual.system import (
+    COMMAND_PORT,
+    MakeResidualWithEncoders,
+    ResidualPolicy,
+)
 from mimictouch_drake.scenario import Scenario
 
 if TYPE_CHECKING:
@@ -56,8 +66,8 @@ class ResidualEnv(gymnasium.Env):
     def __init__(self, scenario: Scenario, *, encoders: Encoders,
                  normalizer: ObservationNormalizer, library: DemoLibrary | None = None,
                  reward: RewardConfig | None = None):
-        from mimictouch_drake.simulation import InsertionEpisode
         from mimictouch_drake.policies.knn.system import MakeKnnPolicy
+        from mimictouch_drake.simulation import InsertionEpisode
 
         super().__init__()
         scenario.validate()

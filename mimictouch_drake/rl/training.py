@@ -23,7 +23,6 @@ library, other encoders, scenario or settings is refused, naming what differs.
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
 import json
 import math
@@ -43,8 +42,7 @@ if TYPE_CHECKING:
     from mimictouch_drake.policies.residual.observation import ObservationNormalizer
     from mimictouch_drake.scenario import Scenario
 
-from mimictouch_drake.policies.residual.file import (FileSha256, LoadResidual,  # noqa: F401
-                                                      SaveResidual)
+from mimictouch_drake.policies.residual.file import FileSha256, LoadResidual, SaveResidual  # noqa: F401
 
 CHECKPOINT_FORMAT = "mimictouch-residual-sac-checkpoint"
 SCHEMA_VERSION = 1
@@ -246,10 +244,9 @@ def CalibrateNormalizer(scenario: Scenario, encoders: str, *,
     (ObservationNormalizer.from_samples of what the residual observed)."""
     from pydrake.common.yaml import yaml_dump_typed
 
+    from mimictouch_drake.policies.factory import LoadEncoders
     from mimictouch_drake.policies.residual.observation import ObservationNormalizer
     from mimictouch_drake.rl.collect import EnvSpec, KeepRandomState, MakeEnv
-
-    from mimictouch_drake.policies.factory import LoadEncoders
 
     e = LoadEncoders(encoders)
     unit = ObservationNormalizer(tactile_center=np.zeros(e.tactile_dim), tactile_scale=1.0,

@@ -84,8 +84,7 @@ class ObservationNormalizer:
     def from_samples(cls, y_T: ArrayLike, y_A: ArrayLike, X_WE: ArrayLike) -> "ObservationNormalizer":
         """The library's normalization computed from samples (a base policy's rollout): each part
         divided by its largest pairwise distance, centred on its mean."""
-        from mimictouch_drake.policies.knn.keys import (chordal_mean_rotation,
-                                                        max_pairwise_distance)
+        from mimictouch_drake.policies.knn.keys import chordal_mean_rotation, max_pairwise_distance
 
         y_T, y_A = np.asarray(y_T, np.float64), np.asarray(y_A, np.float64)
         X = np.asarray(X_WE, np.float64)
