@@ -23,23 +23,13 @@ port names, types and sizes.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.geometry import (
-    CollisionFilterDeclaration,
-    Meshcat,
-    MeshcatVisualizer,
-    MeshcatVisualizerParams,
-    Role,
-)
+from pydrake.geometry import (CollisionFilterDeclaration, Meshcat, MeshcatVisualizer,
+                              MeshcatVisualizerParams, Role)
 from pydrake.lcm import DrakeLcmInterface
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
-from pydrake.multibody.tree import (
-    Frame,
-    JointActuatorIndex,
-    ModelInstanceIndex,
-    PdControllerGains,
-    RigidBody,
-)
+from pydrake.multibody.tree import (Frame, JointActuatorIndex, ModelInstanceIndex,
+                                    PdControllerGains, RigidBody)
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
 
@@ -47,17 +37,8 @@ from mimictouch_drake import MODELS_DIR
 from mimictouch_drake.hardware.audio_sources import AudioSource
 from mimictouch_drake.hardware.frame_sources import FrameSource
 from mimictouch_drake.hardware.station import HardwareStation
-from mimictouch_drake.panda import (
-    ARM_JOINTS,
-    EE_FRAME,
-    FINGER_BODIES,
-    HAND_BODY,
-    TACTILE_PAD_FRAME,
-    X_EP,
-    X_HE,
-    AddPanda,
-    MakeArmControlPlant,
-)
+from mimictouch_drake.panda import (ARM_JOINTS, EE_FRAME, FINGER_BODIES, HAND_BODY,
+                                    TACTILE_PAD_FRAME, X_EP, X_HE, AddPanda, MakeArmControlPlant)
 from mimictouch_drake.scenario import Scenario
 from mimictouch_drake.sensors.microphone.microphone import ContactMicrophone
 from mimictouch_drake.sensors.tactile.sensor import TactileSensor

@@ -12,12 +12,8 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from mimictouch_drake import MODELS_DIR
-from mimictouch_drake.panda import (
-    GraspFingerPosition,
-    MakeArmControlPlant,
-    RobotConfig,
-    SolveArmConfiguration,
-)
+from mimictouch_drake.panda import (GraspFingerPosition, MakeArmControlPlant, RobotConfig,
+                                    SolveArmConfiguration)
 from mimictouch_drake.validation import require, require_vector
 
 

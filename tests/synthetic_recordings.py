@@ -14,11 +14,8 @@ import numpy as np
 import scipy.io.wavfile
 
 from mimictouch_drake.demos import aruco
-from mimictouch_drake.demos.calibration import (
-    invert_transform,
-    make_transform,
-    simulate_calibration_poses,
-)
+from mimictouch_drake.demos.calibration import (invert_transform, make_transform,
+                                                simulate_calibration_poses)
 from mimictouch_drake.files import WriteAtomically
 
 

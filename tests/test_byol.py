@@ -6,14 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from mimictouch_drake.learning.byol import (
-    BYOL,
-    BYOLConfig,
-    TactileAugment,
-    gaussian_blur,
-    resize_square,
-    to_float_images,
-)
+from mimictouch_drake.learning.byol import (BYOL, BYOLConfig, TactileAugment, gaussian_blur,
+                                            resize_square, to_float_images)
 
 torch.set_num_threads(2)
 

@@ -9,16 +9,9 @@ import numpy as np
 import pytest
 import torch
 
-from mimictouch_drake.learning.byol_a import (
-    BYOLA,
-    AudioAugment,
-    AudioNTT2020,
-    BYOLAConfig,
-    LogMixupExp,
-    RandomResizeCrop,
-    SpectrogramStats,
-    log_mel_spectrogram,
-)
+from mimictouch_drake.learning.byol_a import (BYOLA, AudioAugment, AudioNTT2020, BYOLAConfig,
+                                              LogMixupExp, RandomResizeCrop, SpectrogramStats,
+                                              log_mel_spectrogram)
 
 torch.set_num_threads(2)
 

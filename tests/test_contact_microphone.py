@@ -16,12 +16,8 @@ from mimictouch_drake import MODELS_DIR
 from mimictouch_drake.sensors.microphone.config import ContactMicrophoneConfig
 from mimictouch_drake.sensors.microphone.fixture_contact_sampler import UnpackContactSamples
 from mimictouch_drake.sensors.microphone.microphone import ContactMicrophone
-from mimictouch_drake.sensors.microphone.synthesis import (
-    friction_filter,
-    friction_noise,
-    resonator_coefficients,
-    ring_modes,
-)
+from mimictouch_drake.sensors.microphone.synthesis import (friction_filter, friction_noise,
+                                                           resonator_coefficients, ring_modes)
 
 FS = 44100
 CHUNK = 2940  # 44.1 kHz / 15 Hz

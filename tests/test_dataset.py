@@ -6,15 +6,9 @@ import pytest
 
 from mimictouch_drake.data import dataset_writing
 from mimictouch_drake.data import schema as ds
-from mimictouch_drake.data.dataset import (
-    DatasetError,
-    Trajectory,
-    append_trajectories,
-    dataset_info,
-    read_dataset,
-    read_successful,
-    write_dataset,
-)
+from mimictouch_drake.data.dataset import (DatasetError, Trajectory, append_trajectories,
+                                           dataset_info, read_dataset, read_successful,
+                                           write_dataset)
 from mimictouch_drake.data.raw_streams import RawStreams
 from mimictouch_drake.demos.alignment import make_trajectory
 

@@ -10,18 +10,10 @@ import numpy as np
 import pytest
 
 from mimictouch_drake.data.dataset import Trajectory, write_dataset
-from mimictouch_drake.eval.encoder_eval import (
-    FEATURES,
-    RAW_TACTILE_SIZE,
-    EncoderEvalError,
-    evaluate_features,
-    knn_predict,
-    labelled_indices,
-    plot_embeddings,
-    raw_audio_features,
-    raw_tactile_features,
-    split_by_trajectory,
-)
+from mimictouch_drake.eval.encoder_eval import (FEATURES, RAW_TACTILE_SIZE, EncoderEvalError,
+                                                evaluate_features, knn_predict, labelled_indices,
+                                                plot_embeddings, raw_audio_features,
+                                                raw_tactile_features, split_by_trajectory)
 from mimictouch_drake.learning.byol_a import BYOLAConfig
 
 AUDIO = BYOLAConfig()  # what the audio encoder takes: 0.5 s windows at 44.1 kHz

@@ -8,21 +8,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pydrake.geometry import (
-    AddCompliantHydroelasticProperties,
-    AddContactMaterial,
-    Cylinder,
-    ProximityProperties,
-    Role,
-)
+from pydrake.geometry import (AddCompliantHydroelasticProperties, AddContactMaterial, Cylinder,
+                              ProximityProperties, Role)
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import (
-    AddMultibodyPlantSceneGraph,
-    ContactModel,
-    CoulombFriction,
-    DiscreteContactApproximation,
-)
+from pydrake.multibody.plant import (AddMultibodyPlantSceneGraph, ContactModel, CoulombFriction,
+                                     DiscreteContactApproximation)
 from pydrake.multibody.tree import PrismaticJoint, SpatialInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder

@@ -14,18 +14,10 @@ from pydrake.multibody.plant import MultibodyPlant
 from mimictouch_drake.actions import ApplyDeltaPose
 from mimictouch_drake.demos.calibration import transform_error
 from mimictouch_drake.demos.collect import PAPER_MIX
-from mimictouch_drake.demos.human.recording import (
-    HumanDemoConfig,
-    HumanDemoEpisode,
-    collect_human_demo,
-    process_human_demo,
-)
-from mimictouch_drake.demos.human.station import (
-    CHAIN_JOINTS,
-    HUMAN_URDF,
-    DemoKind,
-    MakeHumanStation,
-)
+from mimictouch_drake.demos.human.recording import (HumanDemoConfig, HumanDemoEpisode,
+                                                    collect_human_demo, process_human_demo)
+from mimictouch_drake.demos.human.station import (CHAIN_JOINTS, HUMAN_URDF, DemoKind,
+                                                  MakeHumanStation)
 from mimictouch_drake.demos.human.strategy import DONE, GIVE_UP, PHASE_NAMES, SLIDE
 from mimictouch_drake.panda import X_HE
 from mimictouch_drake.scenario import LoadScenario

@@ -12,12 +12,8 @@ from scipy.spatial.transform import Rotation
 from mimictouch_drake.learning.action_mse import normalized_action_mse
 from mimictouch_drake.policies.knn import search as knn_search
 from mimictouch_drake.policies.knn.distances import k_smallest
-from mimictouch_drake.policies.knn.keys import (
-    chordal_mean_rotation,
-    max_pairwise_distance,
-    pose_features,
-    tilt_vectors,
-)
+from mimictouch_drake.policies.knn.keys import (chordal_mean_rotation, max_pairwise_distance,
+                                                pose_features, tilt_vectors)
 from mimictouch_drake.policies.knn.library import DemoLibrary
 
 

@@ -6,21 +6,11 @@ from scipy.spatial.transform import Rotation
 
 from mimictouch_drake.data.raw_streams import RawStreams
 from mimictouch_drake.demos.alignment import AlignmentError, align_streams, make_trajectory
-from mimictouch_drake.demos.calibration import (
-    CalibrationError,
-    grip_offset,
-    hand_eye_calibration,
-    make_transform,
-    simulate_calibration_poses,
-    transform_error,
-)
-from mimictouch_drake.demos.filtering import (
-    filter_poses,
-    iqr_outliers,
-    lowpass,
-    lowpass_poses,
-    remove_pose_outliers,
-)
+from mimictouch_drake.demos.calibration import (CalibrationError, grip_offset, hand_eye_calibration,
+                                                make_transform, simulate_calibration_poses,
+                                                transform_error)
+from mimictouch_drake.demos.filtering import (filter_poses, iqr_outliers, lowpass, lowpass_poses,
+                                              remove_pose_outliers)
 
 X_TRUE = make_transform(Rotation.from_euler("xyz", [-150, 8, 35], degrees=True).as_matrix(),
                         [0.75, -0.2, 0.65])

@@ -7,18 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from mimictouch_drake.policies.residual.reward import (
-    AxisAngle,
-    Blocked,
-    BlockingPenalty,
-    DistanceReward,
-    GaussianKL,
-    NeighbourGaussian,
-    OrientationReward,
-    Reward,
-    RewardConfig,
-    SlipPenalty,
-)
+from mimictouch_drake.policies.residual.reward import (AxisAngle, Blocked, BlockingPenalty,
+                                                       DistanceReward, GaussianKL,
+                                                       NeighbourGaussian, OrientationReward, Reward,
+                                                       RewardConfig, SlipPenalty)
 
 
 def test_distance_reward_is_one_at_the_target_and_falls_with_tanh_of_ten_times_the_metres():

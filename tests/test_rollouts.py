@@ -12,13 +12,8 @@ from pydrake.systems.analysis import Simulator
 
 from mimictouch_drake.actions import DeltaPoseBetween
 from mimictouch_drake.data.dataset import Trajectory, write_dataset
-from mimictouch_drake.eval.rollouts import (
-    Evaluate,
-    FailureReason,
-    ReadOutcomesCsv,
-    RolloutScenario,
-    WilsonInterval,
-)
+from mimictouch_drake.eval.rollouts import (Evaluate, FailureReason, ReadOutcomesCsv,
+                                            RolloutScenario, WilsonInterval)
 from mimictouch_drake.eval.shifts import EvaluateShifts
 from mimictouch_drake.policies.factory import PolicySpec
 from mimictouch_drake.policies.open_loop import OpenLoopPolicy

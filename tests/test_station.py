@@ -478,10 +478,8 @@ def test_residual_actions_never_exceed_their_limits(scenario_file):
     the offline action plus the paper's limits (0.15 cm per axis, 3 degrees per angle)."""
     from pydrake.systems.framework import LeafSystem
 
-    from mimictouch_drake.systems.action_composer import (
-        RESIDUAL_ROTATION_LIMIT,
-        RESIDUAL_TRANSLATION_LIMIT,
-    )
+    from mimictouch_drake.systems.action_composer import (RESIDUAL_ROTATION_LIMIT,
+                                                          RESIDUAL_TRANSLATION_LIMIT)
 
     class Greedy(LeafSystem):
         def __init__(self):

@@ -4,12 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from mimictouch_drake.sensors.tactile.kernels import (
-    AddUpsampled,
-    FillPlanes,
-    ProjectFaces,
-    ShadingDelta,
-)
+from mimictouch_drake.sensors.tactile.kernels import (AddUpsampled, FillPlanes, ProjectFaces,
+                                                      ShadingDelta)
 
 
 def _smooth_bump(rows, cols, seed=0):

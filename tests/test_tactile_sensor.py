@@ -20,11 +20,8 @@ from pydrake.geometry import CollisionFilterDeclaration
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import (
-    AddMultibodyPlant,
-    CalcContactFrictionFromSurfaceProperties,
-    ExternallyAppliedSpatialForce,
-)
+from pydrake.multibody.plant import (AddMultibodyPlant, CalcContactFrictionFromSurfaceProperties,
+                                     ExternallyAppliedSpatialForce)
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 

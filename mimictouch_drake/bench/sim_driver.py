@@ -12,12 +12,8 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from drake import (
-    lcmt_panda_command,
-    lcmt_panda_status,
-    lcmt_schunk_wsg_command,
-    lcmt_schunk_wsg_status,
-)
+from drake import (lcmt_panda_command, lcmt_panda_status, lcmt_schunk_wsg_command,
+                   lcmt_schunk_wsg_status)
 from pydrake.lcm import DrakeLcmInterface
 from pydrake.manipulation import SchunkWsgCommandReceiver, SchunkWsgStatusSender
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator

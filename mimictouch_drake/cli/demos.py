@@ -4,12 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from mimictouch_drake.cli.common import (
-    add_json_argument,
-    add_scenario_arguments,
-    load_scenario,
-    print_json,
-)
+from mimictouch_drake.cli.common import (add_json_argument, add_scenario_arguments, load_scenario,
+                                         print_json)
 
 
 def _collect(args) -> int:

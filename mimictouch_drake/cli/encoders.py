@@ -51,12 +51,8 @@ def _eval_encoders(args) -> int:
     from tqdm import tqdm
 
     from mimictouch_drake.data.dataset import read_dataset
-    from mimictouch_drake.eval.encoder_eval import (
-        FEATURES,
-        evaluate_encoders,
-        labelled_indices,
-        plot_embeddings,
-    )
+    from mimictouch_drake.eval.encoder_eval import (FEATURES, evaluate_encoders, labelled_indices,
+                                                    plot_embeddings)
     from mimictouch_drake.learning.encoders import Encoders
 
     trajectories = read_dataset(args.dataset, load_raw=False)

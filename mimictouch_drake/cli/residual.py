@@ -4,13 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from mimictouch_drake.cli.common import (
-    ENCODERS_HELP,
-    add_json_argument,
-    add_scenario_arguments,
-    load_scenario,
-    print_json,
-)
+from mimictouch_drake.cli.common import (ENCODERS_HELP, add_json_argument, add_scenario_arguments,
+                                         load_scenario, print_json)
 
 
 def _train_residual(args: argparse.Namespace) -> int:

@@ -9,13 +9,8 @@ import argparse
 from dataclasses import asdict
 from pathlib import Path
 
-from mimictouch_drake.cli.common import (
-    ENCODERS_HELP,
-    add_json_argument,
-    add_scenario_arguments,
-    load_scenario,
-    print_json,
-)
+from mimictouch_drake.cli.common import (ENCODERS_HELP, add_json_argument, add_scenario_arguments,
+                                         load_scenario, print_json)
 
 
 def _add_policy_arguments(parser: argparse.ArgumentParser) -> None:

@@ -5,13 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mimictouch_drake.cli.common import (
-    add_json_argument,
-    add_scenario_arguments,
-    load_scenario,
-    positive_seconds,
-    print_json,
-)
+from mimictouch_drake.cli.common import (add_json_argument, add_scenario_arguments, load_scenario,
+                                         positive_seconds, print_json)
 
 
 def _simulate(args) -> int:

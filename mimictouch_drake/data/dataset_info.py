@@ -6,14 +6,8 @@ from collections import Counter
 from pathlib import Path
 
 from mimictouch_drake.data.dataset_reading import file_version, open_dataset
-from mimictouch_drake.data.schema import (
-    ARRAY_FIELDS,
-    AUDIO_INDEX,
-    AUDIO_WINDOW_ATTR,
-    TACTILE_INDEX,
-    DatasetError,
-    read_attr,
-)
+from mimictouch_drake.data.schema import (ARRAY_FIELDS, AUDIO_INDEX, AUDIO_WINDOW_ATTR,
+                                          TACTILE_INDEX, DatasetError, read_attr)
 
 
 def _single_or_list(values):

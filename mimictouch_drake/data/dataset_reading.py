@@ -10,19 +10,9 @@ import numpy as np
 
 from mimictouch_drake.data.indexed_layout import read_audio, read_tactile
 from mimictouch_drake.data.raw_streams import RawStreams
-from mimictouch_drake.data.schema import (
-    ARRAY_FIELDS,
-    ATTR_FIELDS,
-    AUDIO_INDEX,
-    FORMAT,
-    RAW_ARRAYS,
-    READABLE_VERSIONS,
-    TACTILE_INDEX,
-    DatasetError,
-    read_array,
-    read_attr,
-    trajectory_name,
-)
+from mimictouch_drake.data.schema import (ARRAY_FIELDS, ATTR_FIELDS, AUDIO_INDEX, FORMAT,
+                                          RAW_ARRAYS, READABLE_VERSIONS, TACTILE_INDEX,
+                                          DatasetError, read_array, read_attr, trajectory_name)
 from mimictouch_drake.data.trajectory import Trajectory
 from mimictouch_drake.files import CheckFormat
 

@@ -22,15 +22,8 @@ import numpy as np
 
 from mimictouch_drake.data.dataset_reading import open_dataset
 from mimictouch_drake.data.indexed_layout import audio_ends, tactile_frames
-from mimictouch_drake.data.schema import (
-    AUDIO_INDEX,
-    AUDIO_WINDOW_ATTR,
-    FORMAT,
-    SCHEMA_VERSION,
-    TACTILE_INDEX,
-    DatasetError,
-    trajectory_name,
-)
+from mimictouch_drake.data.schema import (AUDIO_INDEX, AUDIO_WINDOW_ATTR, FORMAT, SCHEMA_VERSION,
+                                          TACTILE_INDEX, DatasetError, trajectory_name)
 from mimictouch_drake.data.trajectory import Trajectory
 
 

@@ -9,15 +9,8 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from mimictouch_drake.data.raw_streams import RawStreams
-from mimictouch_drake.data.schema import (
-    AUDIO_INDEX,
-    AUDIO_WINDOW_ATTR,
-    TACTILE_INDEX,
-    TIME_TOLERANCE,
-    DatasetError,
-    read_array,
-    read_attr,
-)
+from mimictouch_drake.data.schema import (AUDIO_INDEX, AUDIO_WINDOW_ATTR, TACTILE_INDEX,
+                                          TIME_TOLERANCE, DatasetError, read_array, read_attr)
 from mimictouch_drake.data.trajectory import Trajectory
 
 

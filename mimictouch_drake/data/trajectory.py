@@ -8,15 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mimictouch_drake.data.raw_streams import RawStreams, RawStreamsError
-from mimictouch_drake.data.schema import (
-    ACTION_TOLERANCE,
-    ARRAY_FIELDS,
-    OUTCOMES,
-    PHASES,
-    SOURCES,
-    TIME_TOLERANCE,
-    DatasetError,
-)
+from mimictouch_drake.data.schema import (ACTION_TOLERANCE, ARRAY_FIELDS, OUTCOMES, PHASES, SOURCES,
+                                          TIME_TOLERANCE, DatasetError)
 
 
 def _is_rigid(X: np.ndarray, tol: float = 1e-6) -> bool:

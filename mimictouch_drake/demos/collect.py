@@ -16,11 +16,8 @@ from pathlib import Path
 from tqdm import tqdm
 
 from mimictouch_drake.data.dataset import append_trajectories, demo_seeds
-from mimictouch_drake.demos.human.recording import (
-    HumanDemoConfig,
-    collect_human_demo,
-    process_human_demo,
-)
+from mimictouch_drake.demos.human.recording import (HumanDemoConfig, collect_human_demo,
+                                                    process_human_demo)
 from mimictouch_drake.demos.teleop import OPERATORS, CollectTeleopDemo, DemoResult
 from mimictouch_drake.scenario import Scenario
 

@@ -32,21 +32,10 @@ import torch
 from torch import nn
 
 from mimictouch_drake.files import CheckFormat, WriteAtomically
-from mimictouch_drake.learning.byol import (
-    BYOL,
-    BYOLConfig,
-    build_backbone,
-    resize_square,
-    resolve_device,
-    to_float_images,
-)
-from mimictouch_drake.learning.byol_a import (
-    BYOLA,
-    BYOLAConfig,
-    SpectrogramStats,
-    build_audio_encoder,
-    log_mel_spectrogram,
-)
+from mimictouch_drake.learning.byol import (BYOL, BYOLConfig, build_backbone, resize_square,
+                                            resolve_device, to_float_images)
+from mimictouch_drake.learning.byol_a import (BYOLA, BYOLAConfig, SpectrogramStats,
+                                              build_audio_encoder, log_mel_spectrogram)
 
 ENCODERS_FILE = "encoders.pt"
 FORMAT = "mimictouch_drake.encoders"

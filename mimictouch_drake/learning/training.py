@@ -39,12 +39,8 @@ import torch
 
 from mimictouch_drake.files import WriteAtomically
 from mimictouch_drake.learning.byol import BYOL, TactileAugment, resize_square, to_float_images
-from mimictouch_drake.learning.byol_a import (
-    BYOLA,
-    AudioAugment,
-    SpectrogramStats,
-    log_mel_spectrogram,
-)
+from mimictouch_drake.learning.byol_a import (BYOLA, AudioAugment, SpectrogramStats,
+                                              log_mel_spectrogram)
 from mimictouch_drake.learning.encoders import EncoderProfile, Encoders, profile_named
 
 if TYPE_CHECKING:

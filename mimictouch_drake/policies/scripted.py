@@ -12,14 +12,8 @@ from pydrake.common.value import Value
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
-from mimictouch_drake.actions import (
-    ACTION_SIZE,
-    ApplyDeltaPose,
-    ClampDeltaPose,
-    DeltaPoseBetween,
-    PoseToVector,
-    VectorToPose,
-)
+from mimictouch_drake.actions import (ACTION_SIZE, ApplyDeltaPose, ClampDeltaPose, DeltaPoseBetween,
+                                      PoseToVector, VectorToPose)
 
 APPROACH, INSERT, HOLD = 0, 1, 2
 

@@ -33,23 +33,12 @@ from mimictouch_drake.actions import ACTION_SIZE
 from mimictouch_drake.panda import HAND_BODY, X_EP
 from mimictouch_drake.policies.residual.actor import RESIDUAL_LIMITS, ScaleResidual
 from mimictouch_drake.policies.residual.observation import ObservationNormalizer
-from mimictouch_drake.policies.residual.reward import (
-    AxisAngle,
-    Blocked,
-    BlockingPenalty,
-    DistanceReward,
-    GaussianKL,
-    NeighbourGaussian,
-    OrientationReward,
-    Reward,
-    RewardConfig,
-    SlipPenalty,
-)
-from mimictouch_drake.policies.residual.system import (
-    COMMAND_PORT,
-    MakeResidualWithEncoders,
-    ResidualPolicy,
-)
+from mimictouch_drake.policies.residual.reward import (AxisAngle, Blocked, BlockingPenalty,
+                                                       DistanceReward, GaussianKL,
+                                                       NeighbourGaussian, OrientationReward, Reward,
+                                                       RewardConfig, SlipPenalty)
+from mimictouch_drake.policies.residual.system import (COMMAND_PORT, MakeResidualWithEncoders,
+                                                       ResidualPolicy)
 from mimictouch_drake.scenario import Scenario
 
 if TYPE_CHECKING:

@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.multibody.inverse_kinematics import (
-    DifferentialInverseKinematicsIntegrator,
-    DifferentialInverseKinematicsParameters,
-)
+from pydrake.multibody.inverse_kinematics import (DifferentialInverseKinematicsIntegrator,
+                                                  DifferentialInverseKinematicsParameters)
 
 from mimictouch_drake.panda import EE_FRAME, MakeArmControlPlant, RobotConfig
 

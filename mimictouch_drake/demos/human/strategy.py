@@ -17,11 +17,8 @@ import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.math import RigidTransform, RotationMatrix
 
-from mimictouch_drake.demos.human.peg_geometry import (
-    fingertip_for_point,
-    lowest_rim_point,
-    step_towards,
-)
+from mimictouch_drake.demos.human.peg_geometry import (fingertip_for_point, lowest_rim_point,
+                                                       step_towards)
 from mimictouch_drake.demos.human.style import CARELESS, HumanStyle
 
 SETTLE, REACH, DESCEND, SLIDE, ENTER, STRAIGHTEN, PUSH, DONE, GIVE_UP = range(9)

@@ -41,14 +41,9 @@ import numpy as np
 from mimictouch_drake.learning.action_mse import ACTION_SIZE, action_range
 from mimictouch_drake.policies.knn.distances import k_smallest, weighted_distances
 from mimictouch_drake.policies.knn.file import read_library_file, write_library_file
-from mimictouch_drake.policies.knn.keys import (
-    MODALITIES,
-    as_poses,
-    chordal_mean_rotation,
-    max_pairwise_distance,
-    pose_features,
-    weights_vector,
-)
+from mimictouch_drake.policies.knn.keys import (MODALITIES, as_poses, chordal_mean_rotation,
+                                                max_pairwise_distance, pose_features,
+                                                weights_vector)
 from mimictouch_drake.policies.knn.search import FaissSearch, Projection
 from mimictouch_drake.policies.knn.validation import choose_k, leave_one_trajectory_out_mse
 

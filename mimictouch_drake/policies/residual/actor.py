@@ -13,10 +13,8 @@ from numpy.typing import ArrayLike
 from torch import nn
 
 from mimictouch_drake.actions import ACTION_SIZE
-from mimictouch_drake.systems.action_composer import (
-    RESIDUAL_ROTATION_LIMIT,
-    RESIDUAL_TRANSLATION_LIMIT,
-)
+from mimictouch_drake.systems.action_composer import (RESIDUAL_ROTATION_LIMIT,
+                                                      RESIDUAL_TRANSLATION_LIMIT)
 
 RESIDUAL_LIMITS = np.array([RESIDUAL_TRANSLATION_LIMIT] * 3 + [RESIDUAL_ROTATION_LIMIT] * 3)
 

@@ -31,10 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mimictouch_drake.systems.action_composer import (
-    RESIDUAL_ROTATION_LIMIT,
-    RESIDUAL_TRANSLATION_LIMIT,
-)
+from mimictouch_drake.systems.action_composer import (RESIDUAL_ROTATION_LIMIT,
+                                                      RESIDUAL_TRANSLATION_LIMIT)
 
 
 @dataclass

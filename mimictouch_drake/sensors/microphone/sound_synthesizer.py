@@ -7,14 +7,9 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from mimictouch_drake.sensors.microphone.config import ContactMicrophoneConfig
 from mimictouch_drake.sensors.microphone.fixture_contact_sampler import UnpackContactSamples
-from mimictouch_drake.sensors.microphone.synthesis import (
-    friction_filter,
-    friction_noise,
-    impulse_train,
-    interpolated_envelope,
-    resonator_coefficients,
-    ring_modes,
-)
+from mimictouch_drake.sensors.microphone.synthesis import (friction_filter, friction_noise,
+                                                           impulse_train, interpolated_envelope,
+                                                           resonator_coefficients, ring_modes)
 
 
 class ContactSoundSynthesizer(LeafSystem):

@@ -15,12 +15,8 @@ import numpy as np
 from pydrake.geometry import ContactSurface
 from pydrake.math import RigidTransform
 
-from mimictouch_drake.sensors.tactile.kernels import (
-    AddUpsampled,
-    FillPlanes,
-    ProjectFaces,
-    ShadingDelta,
-)
+from mimictouch_drake.sensors.tactile.kernels import (AddUpsampled, FillPlanes, ProjectFaces,
+                                                      ShadingDelta)
 
 SHADING_STEP = 2  # the indentation and its shading are computed on a grid this much coarser
 

@@ -13,17 +13,10 @@ from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import Context, LeafSystem, ValueProducer
 from pydrake.systems.sensors import ImageRgb8U
 
-from mimictouch_drake.sensors.tactile.rendering import (
-    SHADING_STEP,
-    ContactPolygons,
-    GelOptics,
-    GelShader,
-    NoiseBank,
-    PadGrid,
-    ProjectContact,
-    RasterizePlanes,
-    SurfaceFaces,
-)
+from mimictouch_drake.sensors.tactile.rendering import (SHADING_STEP, ContactPolygons, GelOptics,
+                                                        GelShader, NoiseBank, PadGrid,
+                                                        ProjectContact, RasterizePlanes,
+                                                        SurfaceFaces)
 
 
 @dataclass
