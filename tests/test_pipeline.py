@@ -16,23 +16,39 @@ def test_a_partly_collected_demo_folder_is_an_error_naming_the_files(tmp_path, s
         RunPipeline(scenario, scenario_name="Default", out=tmp_path, quick=True)
 
 
-def test_the_report_states_every_stage_and_links_the_picture():
+def test_the_report_states_every_stage_side_by_side_and_links_the_pictures():
     info = {"trajectories": 3, "samples": 180, "by_outcome": {"success": 3}}
-    summary = {"successes": 2, "n": 4, "success_rate": 0.5, "ci_low": 0.15, "ci_high": 0.85,
-               "wall_time_s": 30.0}
+
+    def summary(k, n=4):
+        return {"successes": k, "n": n, "success_rate": k / n, "ci_low": 0.15, "ci_high": 0.85,
+                "wall_time_s": 30.0}
+
     result = PipelineResult(
         numbers={"scenario": "Default", "quick": True,
                  "demos": {"representation": info, "library": info, "test": info},
                  "library": {"keys": 180, "trajectories": 3, "k": 5, "encoders": "ab" * 32},
                  "offline_mse": 0.0421, "picture": "diagram.svg",
-                 "rollouts": {"knn": summary, "openloop": {**summary, "successes": 0}}},
+                 "residual_sac": {"episodes": 40, "env_steps": 3100, "wall_time_s": 600.0,
+                                  "success_rate": 0.7, "ci_low": 0.4, "ci_high": 0.89,
+                                  "knn_success_rate": 0.3, "curve": "rl/learning_curve.png"},
+                 "rollouts": {"openloop": summary(0), "knn": summary(2), "residual": summary(3)},
+                 "shifts": {"openloop": {"+x": summary(0, 1), "-y": summary(1, 1)},
+                            "knn": {"+x": summary(1, 1), "-y": summary(0, 1)},
+                            "residual": {"+x": summary(1, 1), "-y": summary(1, 1)}},
+                 "residual_vs_knn_p": 0.5, "residual_magnitude": {"translation_m": 0.00123,
+                                                                  "rotation_rad": 0.0349}},
         stage_times_s={"demos": 61.0, "encoders": 120.0}, skipped=["demos"])
     text = PipelineReport(result)
     assert "(quick)" in text and "0.0421" in text and "k = 5" in text
-    assert "| kNN policy (T+A+pose) | 2/4 successes (50%, 95% interval 15-85%) |" in text
-    assert "| open-loop replay | 0/4 successes" in text
+    assert ("| residual SAC (`rl/`) | 40 training episodes, 3100 steps in 10.0 min; on its "
+            "held-out seeds 70% (95% interval 40-89%), the kNN alone 30% |") in text
+    assert "| Policy | Default | Shift +x | Shift -y |" in text
+    assert "| kNN policy (T+A+pose) | 2/4 (50%, 15-85%) | 1/1 (100%, 15-85%) | 0/1 (0%" in text
+    assert "| open-loop replay | 0/4 (0%, 15-85%) |" in text
+    assert "| kNN + residual SAC (MimicTouch) | 3/4 (75%" in text
+    assert "Fisher's exact p = 0.5 (one-sided)" in text and "1.23 mm, 2.00 degrees" in text
     assert "demos 61, encoders 120" in text and "reused from an earlier run: demos" in text
-    assert "](diagram.svg)" in text
+    assert "](diagram.svg)" in text and "](rl/learning_curve.png)" in text
 
 
 @pytest.mark.slow
@@ -40,6 +56,7 @@ def test_the_quick_pipeline_runs_and_every_number_in_its_report_comes_from_the_f
     """`mimictouch pipeline --quick`, as the README's first command runs it; then each figure of
     report.md is recomputed from the files beside it (datasets, library, encoders, rollout CSVs):
     a report that said something its files do not would fail here."""
+    import csv
     import json
 
     from mimictouch_drake.cli import main
@@ -66,13 +83,49 @@ def test_the_quick_pipeline_runs_and_every_number_in_its_report_comes_from_the_f
     mse = offline_mse(library, read_successful(out / "demos" / "test.h5")[1], encoders,
                       seed=0)["library"]
     assert f"| offline MSE (noisy test set) | {mse:.4f} |" in report
-    for name, label in (("knn", "kNN policy (T+A+pose)"), ("openloop", "open-loop replay")):
-        outcomes = ReadOutcomesCsv(out / f"rollouts_{name}.csv")
+    from mimictouch_drake.eval.pipeline import POLICIES, SuccessCell
+    from mimictouch_drake.eval.statistics import FisherExactP
+    from mimictouch_drake.world import SHIFT_SCENARIOS
+
+    def cell(path, seeds):
+        outcomes = ReadOutcomesCsv(path)
+        assert [o.seed for o in outcomes] == list(seeds)
         k, n = sum(o.success for o in outcomes), len(outcomes)
         low, high = WilsonInterval(k, n)
-        assert n == 4 and [o.seed for o in outcomes] == [0, 1, 2, 3]
-        assert (f"| {label} | {k}/{n} successes ({100 * k / n:.0f}%, 95% interval "
-                f"{100 * low:.0f}-{100 * high:.0f}%) |") in report
+        return SuccessCell({"successes": k, "n": n, "success_rate": k / n, "ci_low": low,
+                            "ci_high": high}), outcomes
+
+    default = {}
+    for name, label in POLICIES.items():
+        cells = []
+        cells.append(cell(out / f"rollouts_{name}.csv", range(4))[0])
+        default[name] = ReadOutcomesCsv(out / f"rollouts_{name}.csv")
+        for d in SHIFT_SCENARIOS:
+            cells.append(cell(out / f"rollouts_{name}_shift{d}.csv", range(1))[0])
+        assert f"| {label} | " + " | ".join(cells) + " |" in report
+    k = {name: sum(o.success for o in outcomes) for name, outcomes in default.items()}
+    assert f"Fisher's exact p = {FisherExactP(k['residual'], 4, k['knn'], 4):.3g}" in report
+    # the residual's own magnitudes are in its CSV, and the kNN's rollouts have none
+    assert all(o.residual_translation_m == 0.0 for o in default["knn"])
+    # the residual stage: its checkpoint and curve, and the report's line from them
+    with open(out / "rl" / "learning_curve.csv") as f:
+        rows = list(csv.DictReader(f))
+    last = rows[-1]
+    assert int(last["episodes"]) == numbers["residual_sac"]["episodes"] == 2
+    assert (f"| residual SAC (`rl/`) | 2 training episodes, {last['env_steps']} steps") in report
+    assert (out / "rl" / "learning_curve.png").exists() and (out / "rl" / "residual.pt").exists()
     assert (out / numbers["picture"]).exists() and f"]({numbers['picture']})" in report
     if numbers["action_serials"]:
         assert (out / numbers["action_serials"]["plot"]).exists()
+
+    # a second run resumes: every stage's output is there, so nothing is trained or rolled out
+    # again and the tables are the same
+    before = {p.name: p.stat().st_mtime_ns for p in out.glob("rollouts_*.csv")}
+    checkpoint = (out / "rl" / "checkpoint.pt").stat().st_mtime_ns
+    assert main(["pipeline", "--quick", "--out", str(out)]) == 0
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("rollouts_*.csv")} == before
+    assert (out / "rl" / "checkpoint.pt").stat().st_mtime_ns == checkpoint
+    again = (out / "report.md").read_text()
+    assert [line for line in again.splitlines() if line.startswith("|")] == [
+        line for line in report.splitlines() if line.startswith("|")]
+    assert "reused from an earlier run: demos, library" in again

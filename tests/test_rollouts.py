@@ -13,7 +13,7 @@ from pydrake.systems.analysis import Simulator
 from mimictouch_drake.actions import DeltaPoseBetween
 from mimictouch_drake.data.dataset import Trajectory, write_dataset
 from mimictouch_drake.eval.rollouts import (Evaluate, FailureReason, ReadOutcomesCsv,
-                                            RolloutScenario, WilsonInterval)
+                                            RolloutScenario)
 from mimictouch_drake.eval.shifts import EvaluateShifts
 from mimictouch_drake.policies.factory import PolicySpec
 from mimictouch_drake.policies.open_loop import OpenLoopPolicy
@@ -40,16 +40,6 @@ def _descent(n=12, step=0.004) -> list[RigidTransform]:
     X0 = RigidTransform(RollPitchYaw(np.pi, 0, 0), [0.5, 0.0, 0.22])
     return [RigidTransform(RollPitchYaw(np.pi, 0, 0.01 * k),
                            X0.translation() + [0.001 * k, 0, -step * k]) for k in range(n)]
-
-
-def test_wilson_interval_matches_the_textbook_values():
-    assert WilsonInterval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
-    assert WilsonInterval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
-    assert WilsonInterval(0, 6)[0] == 0.0 and WilsonInterval(6, 6)[1] == 1.0  # exactly
-    low, high = WilsonInterval(25, 25)
-    assert high == pytest.approx(1.0) and low == pytest.approx(0.8668, abs=1e-4)
-    with pytest.raises(ValueError, match="successes"):
-        WilsonInterval(3, 2)
 
 
 def test_open_loop_policy_replays_one_action_per_step_then_zeros():

@@ -1,6 +1,6 @@
 """`mimictouch evaluate` (closed-loop rollouts of a policy, mimictouch_drake/eval/rollouts.py),
 `mimictouch ablation` (none / T / A / T+A, mimictouch_drake/eval/ablation.py) and
-`mimictouch pipeline` (demos -> encoders -> library -> closed loop,
+`mimictouch pipeline` (demos -> encoders -> library -> residual SAC -> closed loop,
 mimictouch_drake/eval/pipeline.py)."""
 
 from __future__ import annotations
@@ -99,7 +99,8 @@ def _pipeline(args) -> int:
     start = time.perf_counter()
     scenario = load_scenario(args)
     result = RunPipeline(scenario, scenario_name=args.scenario_name, out=args.out,
-                         quick=args.quick, seed=args.seed, processes=args.processes)
+                         quick=args.quick, seed=args.seed, processes=args.processes,
+                         scenario_file=args.scenario_file)
     if args.graphviz:
         spec = PolicySpec("knn", library=str(Path(args.out) / "library.npz"),
                           encoders=str(Path(args.out) / "encoders"))
@@ -107,10 +108,11 @@ def _pipeline(args) -> int:
     print((Path(args.out) / "report.md").read_text())
     wall = time.perf_counter() - start
     print(f"pipeline: report written to {args.out}/report.md in {wall:.0f} s")
-    r = result.numbers["rollouts"]
-    print_json(args, {"offline_mse": result.numbers["offline_mse"], "knn": r["knn"],
-                      "openloop": r["openloop"], "stage_times_s": result.stage_times_s,
-                      "wall_time_s": wall})
+    n = result.numbers
+    print_json(args, {"offline_mse": n["offline_mse"], **n["rollouts"], "shifts": n["shifts"],
+                      "residual_sac": n["residual_sac"],
+                      "residual_vs_knn_p": n["residual_vs_knn_p"],
+                      "stage_times_s": result.stage_times_s, "wall_time_s": wall})
     return 0
 
 
@@ -149,8 +151,10 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
 
     pipe = commands.add_parser(
         "pipeline", help="the pipeline on a scenario: collect human demos, train the encoders "
-                         "(cpu profile), build the library, evaluate the kNN policy in closed "
-                         "loop against open-loop replay, write a report")
+                         "(cpu profile), build the library, train the residual with SAC, "
+                         "evaluate open-loop replay, kNN and kNN + residual in closed loop on "
+                         "the scenario and zero-shot on the four Shift directions, write a "
+                         "report")
     add_scenario_arguments(pipe)
     pipe.add_argument("--out", required=True, help="folder for every stage's output and "
                       "report.md (a run resumes from what is there)")
@@ -158,6 +162,6 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     pipe.add_argument("--seed", type=int, default=0, help="seed of the demos, the training and "
                       "the first rollout")
     pipe.add_argument("--processes", type=int,
-                      help="rollout worker processes (default: one per core)")
+                      help="rollout and episode worker processes (default: one per core)")
     add_json_argument(pipe)
     pipe.set_defaults(run=_pipeline)

@@ -9,9 +9,13 @@ interrupted run resumes where it stopped):
    (resumed from their checkpoint);
 3. `library.npz`: the kNN demonstration library of the library set;
 4. the offline MSE on the noisy test set (`eval/offline.py`);
-5. closed-loop rollouts of the kNN policy and, as the paper's baseline, of open-loop replay of
-   the first library demo, from the same seeds (`rollouts_knn.csv`, `rollouts_openloop.csv`);
-6. `report.md`: the numbers and the diagram's picture (`diagram.svg`).
+5. `rl/`: the residual policy trained online with SAC on top of the frozen kNN policy
+   (`rl.training.TrainResidual`: checkpoint, residual.pt, learning curve; resumed);
+6. closed-loop rollouts from the same seeds of open-loop replay of the first library demo (the
+   paper's baseline), the kNN policy and kNN + residual (MimicTouch), on the scenario itself
+   (`rollouts_<policy>.csv`) and zero-shot on the paper's four Shift directions
+   (`rollouts_<policy>_shift<direction>.csv`), each resumed from its CSV;
+7. `report.md`: the numbers side by side, the learning curve and the diagram's picture.
 """
 
 from __future__ import annotations
@@ -21,8 +25,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mimictouch_drake import INSERTION_SCENARIOS
 from mimictouch_drake.files import WriteAtomically
 from mimictouch_drake.scenario import Scenario
+from mimictouch_drake.world import SHIFT_SCENARIOS
 
 SETS = ("representation", "library", "test")
 
@@ -35,12 +41,28 @@ class PipelineSize:
     library: int  # good human demos in the library
     test: int  # held-out good human demos for the MSE
     epochs: int | None  # encoder training epochs (None: the profile's)
-    rollouts: int  # closed-loop rollouts per policy
+    rollouts: int  # closed-loop rollouts per policy on the scenario itself
+    shift_rollouts: int  # closed-loop rollouts per policy in each Shift direction
+    rl_episodes: int | None  # residual SAC's budget in training episodes (None: no limit) ...
+    rl_hours: float | None  # ... and in wall-clock hours (None: no limit)
+    rl_training: dict = field(default_factory=dict)  # rl.training.TrainingConfig's fields
 
 
-# The full run (<= 45 min on a 2-core machine) and the quick one (a few minutes).
-FULL = PipelineSize(representation=40, library=20, test=10, epochs=None, rollouts=25)
-QUICK = PipelineSize(representation=4, library=4, test=2, epochs=1, rollouts=4)
+# The residual's reward: the paper's terms with every unsuccessful step costing beta + gamma, so
+# that succeeding sooner pays more than hovering near the hole (docs/residual.md, measured).
+RL_REWARD = {"step_offset": -0.5}
+# The full run (about 2 h on a 2-core machine: 21 min to the library, 1 h of residual SAC, 195
+# rollouts) and the quick one (a few minutes; its residual is barely trained).
+FULL = PipelineSize(representation=40, library=20, test=10, epochs=None, rollouts=25,
+                    shift_rollouts=10, rl_episodes=None, rl_hours=1.0,
+                    rl_training={"eval_episodes": 10, "eval_every": 50, "initial_std": 0.3})
+QUICK = PipelineSize(representation=4, library=4, test=2, epochs=1, rollouts=4, shift_rollouts=1,
+                     rl_episodes=2, rl_hours=None,
+                     rl_training={"episodes_per_iteration": 2, "seed_episodes": 1,
+                                  "eval_episodes": 2, "eval_every": 2, "batch_size": 64,
+                                  "initial_std": 0.3, "critic_burn_in_updates": 100})
+POLICIES = {"openloop": "open-loop replay", "knn": "kNN policy (T+A+pose)",
+            "residual": "kNN + residual SAC (MimicTouch)"}
 
 
 @dataclass
@@ -97,6 +119,20 @@ def _library(out: Path, encoders_dir: str, result):
     return library, encoders, path
 
 
+def _residual(scenario, scenario_name: str, out: Path, library_path: Path, encoders_dir: str,
+              size: PipelineSize, seed: int, processes: int | None) -> dict:
+    """Trains (or resumes) the residual over the frozen kNN policy; its summary and curve."""
+    from mimictouch_drake.rl.training import TrainingConfig, TrainResidual
+
+    result = TrainResidual(scenario, encoders=encoders_dir, library=str(library_path),
+                           scenario_name=scenario_name, out=out / "rl",
+                           episodes=size.rl_episodes, hours=size.rl_hours,
+                           config=TrainingConfig(seed=seed, **size.rl_training),
+                           reward=RL_REWARD, processes=processes)
+    return {**result.summary(), "iterations": result.iterations, "reward": RL_REWARD,
+            "curve": "rl/learning_curve.png"}
+
+
 def _picture(scenario, spec, seed: int, out: Path) -> str:
     """The diagram's SVG, or its Graphviz text when the `dot` program is missing."""
     from mimictouch_drake.eval.rollouts import WriteRolloutDiagram
@@ -126,10 +162,17 @@ def _serials(evaluation, out: Path) -> dict | None:
 
 
 def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quick: bool = False,
-                seed: int = 0, processes: int | None = None) -> PipelineResult:
+                seed: int = 0, processes: int | None = None,
+                scenario_file: Path | str = INSERTION_SCENARIOS) -> PipelineResult:
+    """Runs every stage whose output is missing in `out` (see the module docstring); the Shift
+    directions are the scenarios of `scenario_file` named in `world.SHIFT_SCENARIOS`."""
+    import numpy as np
+
     from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.eval.offline import offline_mse
     from mimictouch_drake.eval.rollouts import Evaluate
+    from mimictouch_drake.eval.shifts import EvaluateShifts
+    from mimictouch_drake.eval.statistics import FisherExactP
     from mimictouch_drake.policies.factory import PolicySpec
 
     size = QUICK if quick else FULL
@@ -153,22 +196,40 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quic
     mse = offline_mse(library, read_successful(out / "demos" / "test.h5")[1], encoders,
                       seed=seed)["library"]
     stage("offline_mse")
-    specs = {"knn": PolicySpec("knn", library=str(library_path), encoders=encoders_dir),
-             "openloop": PolicySpec("openloop", demo=str(out / "demos" / "library.h5"))}
-    evaluations = {}
+    residual = _residual(scenario, scenario_name, out, library_path, encoders_dir, size, seed,
+                         processes)
+    stage("residual_sac")
+    specs = {"openloop": PolicySpec("openloop", demo=str(out / "demos" / "library.h5")),
+             "knn": PolicySpec("knn", library=str(library_path), encoders=encoders_dir),
+             "residual": PolicySpec("residual", residual=str(out / "rl"),
+                                    library=str(library_path), encoders=encoders_dir)}
+    evaluations, shifts = {}, {}
     for name, spec in specs.items():
         evaluations[name] = Evaluate(scenario, spec, n=size.rollouts, seed=seed,
                                      processes=processes, csv_path=out / f"rollouts_{name}.csv")
+        shifts[name] = EvaluateShifts(
+            spec, n=size.shift_rollouts, seed=seed, scenario_file=scenario_file,
+            processes=processes,
+            csv_paths={d: out / f"rollouts_{name}_shift{d}.csv" for d in SHIFT_SCENARIOS})
         stage(f"rollouts_{name}")
-    picture = _picture(scenario, specs["knn"], seed, out)
+    picture = _picture(scenario, specs["residual"], seed, out)
     serials = _serials(evaluations["knn"], out)
+    magnitudes = [(o.residual_translation_m, o.residual_rotation_rad)
+                  for o in evaluations["residual"].outcomes]
     result.numbers = {
         "scenario": scenario_name, "quick": quick, "demos": demos,
         "library": {"keys": len(library), "trajectories": library.num_trajectories,
                     "k": library.k, "encoders": library.encoders_identity},
-        "offline_mse": mse,
-        "rollouts": {name: e.summary() for name, e in evaluations.items()}, "picture": picture,
-        "action_serials": serials}
+        "offline_mse": mse, "residual_sac": residual,
+        "rollouts": {name: e.summary() for name, e in evaluations.items()},
+        "shifts": {name: {d: e.summary() for d, e in by_direction.items()}
+                   for name, by_direction in shifts.items()},
+        "residual_vs_knn_p": FisherExactP(evaluations["residual"].successes,
+                                          evaluations["residual"].n,
+                                          evaluations["knn"].successes, evaluations["knn"].n),
+        "residual_magnitude": {"translation_m": float(np.mean([m[0] for m in magnitudes])),
+                               "rotation_rad": float(np.mean([m[1] for m in magnitudes]))},
+        "picture": picture, "action_serials": serials}
     stage("report")
     WriteAtomically(out / "report.md", PipelineReport(result).encode())
     WriteAtomically(out / "report.json", json.dumps(
@@ -177,30 +238,54 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quic
     return result
 
 
+def SuccessCell(summary: dict) -> str:
+    """k/n with the rate and its 95% Wilson interval, as the report's tables print it."""
+    return (f"{summary['successes']}/{summary['n']} ({100 * summary['success_rate']:.0f}%, "
+            f"{100 * summary['ci_low']:.0f}-{100 * summary['ci_high']:.0f}%)")
+
+
 def PipelineReport(result: PipelineResult) -> str:
     n = result.numbers
     d = n["demos"]
     lines = [f"# MimicTouch pipeline on `{n['scenario']}`{' (quick)' if n['quick'] else ''}", "",
              "Simulated human tactile demonstrations, tactile and audio encoders trained on them, "
-             "the kNN demonstration library, and the offline policy in closed loop on the robot "
-             "(rollouts from randomized start poses, the same seeds for both policies).", "",
+             "the kNN demonstration library, the residual policy trained online with SAC on top "
+             "of it, and the policies in closed loop on the robot (rollouts from randomized start "
+             "poses, the same seeds for every policy).", "",
              "| Stage | Result |", "|---|---|"]
     for name in SETS:
         lines.append(f"| {name} demos | {d[name]['trajectories']} trajectories, "
                      f"{d[name]['samples']} samples, outcomes {d[name]['by_outcome']} |")
     lib = n["library"]
+    rl = n["residual_sac"]
     lines += [f"| library | {lib['keys']} keys from {lib['trajectories']} trajectories, "
               f"k = {lib['k']}, encoders {lib['encoders'][:12]} |",
-              f"| offline MSE (noisy test set) | {n['offline_mse']:.4f} |"]
-    for name, label in (("knn", "kNN policy (T+A+pose)"), ("openloop", "open-loop replay")):
-        r = n["rollouts"][name]
-        lines.append(f"| {label} | {r['successes']}/{r['n']} successes "
-                     f"({100 * r['success_rate']:.0f}%, 95% interval "
-                     f"{100 * r['ci_low']:.0f}-{100 * r['ci_high']:.0f}%) |")
-    lines += ["", "Wall time per stage (s): " + ", ".join(
-        f"{k} {v:.0f}" for k, v in result.stage_times_s.items())
-        + (f"; reused from an earlier run: {', '.join(result.skipped)}" if result.skipped else ""),
-        "", "Every rollout: `rollouts_knn.csv`, `rollouts_openloop.csv`.", ""]
+              f"| offline MSE (noisy test set) | {n['offline_mse']:.4f} |",
+              f"| residual SAC (`rl/`) | {rl['episodes']} training episodes, {rl['env_steps']} "
+              f"steps in {rl['wall_time_s'] / 60:.1f} min; on its held-out seeds "
+              f"{100 * rl['success_rate']:.0f}% (95% interval {100 * rl['ci_low']:.0f}-"
+              f"{100 * rl['ci_high']:.0f}%), the kNN alone {100 * rl['knn_success_rate']:.0f}% |"]
+    directions = list(next(iter(n["shifts"].values())))
+    lines += ["", f"Successes, rate and 95% Wilson interval; trained on `{n['scenario']}`, the "
+              "Shift columns zero-shot (the hole moved 8 mm):", "",
+              "| Policy | " + " | ".join([n["scenario"]] + [f"Shift {x}" for x in directions])
+              + " |", "|---" * (2 + len(directions)) + "|"]
+    for name, label in POLICIES.items():
+        cells = [SuccessCell(n["rollouts"][name])] + [SuccessCell(n["shifts"][name][x])
+                                                      for x in directions]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    m = n["residual_magnitude"]
+    lines += ["", f"kNN + residual against the kNN alone on `{n['scenario']}`: Fisher's exact "
+              f"p = {n['residual_vs_knn_p']:.3g} (one-sided). The residual's mean magnitude per "
+              f"step: {1000 * m['translation_m']:.2f} mm, {m['rotation_rad'] * 57.29578:.2f} "
+              "degrees.", "",
+              "Wall time per stage (s): " + ", ".join(
+                  f"{k} {v:.0f}" for k, v in result.stage_times_s.items())
+              + (f"; reused from an earlier run: {', '.join(result.skipped)}"
+                 if result.skipped else ""),
+              "", "Every rollout: `rollouts_<policy>.csv` and "
+              "`rollouts_<policy>_shift<direction>.csv`.", "",
+              f"![Residual SAC's learning curve]({rl['curve']})", ""]
     serials = n.get("action_serials")
     if serials:
         lines += ["Action serial numbers of the successful kNN rollouts (which step of its "
@@ -210,5 +295,6 @@ def PipelineReport(result: PipelineResult) -> str:
                                        for c in serials["trend_correlations"]) + ".",
                   "", f"![Action serial numbers]({serials['plot']})", ""]
     lines += [
-        f"![The insertion diagram: station, controller, kNN policy]({n['picture']})", ""]
+        f"![The insertion diagram: station, controller, kNN policy, residual]({n['picture']})",
+        ""]
     return "\n".join(lines)

@@ -17,7 +17,6 @@ import copy
 import csv
 import io
 import json
-import math
 import multiprocessing
 import os
 import time
@@ -29,9 +28,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
+from mimictouch_drake.eval.statistics import WilsonInterval
 from mimictouch_drake.files import WriteAtomically
 from mimictouch_drake.policies.factory import MakePolicy, MakeResidual, PolicySpec
 from mimictouch_drake.scenario import Scenario
+from mimictouch_drake.torch_threads import OneTorchThread
 from mimictouch_drake.world import FIXTURES
 
 if TYPE_CHECKING:
@@ -40,21 +41,6 @@ if TYPE_CHECKING:
     from mimictouch_drake.success import InsertionOutcome
 
 RUN_FORMAT = "mimictouch_drake.rollouts"  # the .run.json beside an outcomes CSV
-Z_95 = 1.959963984540054  # the standard normal's 97.5% quantile
-
-
-def WilsonInterval(successes: int, n: int, z: float = Z_95) -> tuple[float, float]:
-    """The Wilson score interval of a binomial proportion (95% for the default z)."""
-    if n <= 0 or not 0 <= successes <= n:
-        raise ValueError(f"WilsonInterval: need 0 <= successes <= n and n > 0, got {successes}/{n}")
-    p = successes / n
-    denominator = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denominator
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denominator
-    # At k = 0 (k = n) the bound is exactly 0 (1); the formula gives it only up to rounding.
-    low = 0.0 if successes == 0 else max(0.0, centre - half)
-    high = 1.0 if successes == n else min(1.0, centre + half)
-    return low, high
 
 
 @dataclass
@@ -323,8 +309,9 @@ def Evaluate(scenario: Scenario, spec: PolicySpec, *, n: int, seed: int,
 
     try:
         if processes == 1:
-            for s in todo:
-                finished(RunRollout(scenario, spec, s))
+            with OneTorchThread():  # as in a worker process
+                for s in todo:
+                    finished(RunRollout(scenario, spec, s))
         elif todo:
             text = yaml_dump_typed(scenario)
             context = multiprocessing.get_context("spawn")

@@ -5,7 +5,7 @@ library of simulated human demos on the nominal hole that the tests and benchmar
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -22,14 +22,18 @@ if TYPE_CHECKING:
 def EvaluateShifts(spec: PolicySpec, *, n: int, seed: int,
                    directions: Sequence[str] = tuple(SHIFT_SCENARIOS),
                    scenario_file: Path | str = INSERTION_SCENARIOS, processes: int | None = None,
-                   progress: bool = False) -> dict[str, Evaluation]:
+                   progress: bool = False,
+                   csv_paths: Mapping[str, Path | str] | None = None) -> dict[str, Evaluation]:
     """{direction: Evaluation} of `spec` with rollout seeds seed .. seed + n - 1 in each of
-    `directions` (keys of SHIFT_SCENARIOS)."""
+    `directions` (keys of SHIFT_SCENARIOS); with `csv_paths` ({direction: file}), each
+    direction's outcomes are written there and an interrupted run resumes (`Evaluate`)."""
     unknown = [d for d in directions if d not in SHIFT_SCENARIOS]
     if unknown:
         raise ValueError(f"directions: {unknown} not among {list(SHIFT_SCENARIOS)}")
+    csv_paths = csv_paths or {}
     return {d: Evaluate(LoadScenario(filename=scenario_file, scenario_name=SHIFT_SCENARIOS[d]),
-                        spec, n=n, seed=seed, processes=processes, progress=progress)
+                        spec, n=n, seed=seed, processes=processes, progress=progress,
+                        csv_path=csv_paths.get(d))
             for d in directions}
 
 

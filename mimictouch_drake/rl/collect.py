@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike
 from torch import nn
 
 from mimictouch_drake.policies.residual.actor import ResidualActor
+from mimictouch_drake.torch_threads import OneTorchThread
 
 if TYPE_CHECKING:
     from mimictouch_drake.rl.env import ResidualEnv
@@ -202,13 +203,9 @@ class EpisodeWorkers:
         """jobs: (params, start_seed, noise_seed, deterministic) each; results in job order."""
         jobs = list(jobs)
         if self._pool is None:  # at one torch thread, as in a worker: the same numbers
-            threads = torch.get_num_threads()
-            torch.set_num_threads(1)
-            try:
+            with OneTorchThread():
                 return [RunEpisode(self._local, p, start_seed=s, noise_seed=n, deterministic=d)
                         for p, s, n, d in jobs]
-            finally:
-                torch.set_num_threads(threads)
         return list(self._pool.map(_run, jobs))
 
 

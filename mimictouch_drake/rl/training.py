@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
+from mimictouch_drake.eval.statistics import WilsonInterval
 from mimictouch_drake.files import WriteAtomically
 
 if TYPE_CHECKING:
@@ -105,17 +106,9 @@ class TrainingConfig:
             raise ValueError(f"training.gamma: must be in (0, 1], got {self.gamma}")
         if not self.hidden or min(self.hidden) < 1:
             raise ValueError(f"training.hidden: expected layer sizes >= 1, got {self.hidden}")
-        if self.eval_seed_start < 1_000 * (self.seed + 1) and self.eval_seed_start < 100_000:
-            pass  # training seeds are seed * 1e6 + i, far from the default held-out range
 
     def training_start_seed(self, episode: int) -> int:
         return 1_000_000 * (self.seed + 1) + int(episode)
-
-
-def WilsonInterval(successes: int, n: int) -> tuple[float, float]:
-    from mimictouch_drake.eval.rollouts import WilsonInterval as wilson
-
-    return wilson(successes, n)
 
 
 # The replay buffer --------------------------------------------------------------------------------
@@ -487,7 +480,7 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
         if curve:
             _write_curve(out, curve)
 
-    def record(workers, successes, n):
+    def record(successes, n):
         low, high = WilsonInterval(successes, n)
         curve.append({"episodes": counters["episodes"], "env_steps": counters["env_steps"],
                       "wall_time_s": counters["wall_time_s"],
@@ -500,9 +493,21 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
             return False
         return hours is None or counters["wall_time_s"] < hours * 3600.0
 
+    resumed = saved is not None
+
+    def result() -> TrainingResult:
+        last = curve[-1]
+        return TrainingResult(episodes=counters["episodes"], env_steps=counters["env_steps"],
+                              wall_time_s=counters["wall_time_s"],
+                              success_rate=last["success_rate"], ci_low=last["ci_low"],
+                              ci_high=last["ci_high"], knn_success_rate=knn_rate,
+                              out_dir=str(out), iterations=counters["iterations"],
+                              resumed=resumed)
+
+    if resumed and not budget_left():
+        return result()  # nothing left to do: no workers to start
     bar = tqdm(total=episodes, initial=counters["episodes"], desc="train-residual",
                unit="episode", disable=not progress)
-    resumed = saved is not None
     with EpisodeWorkers(spec, min(processes, max(config.episodes_per_iteration,
                                                  config.eval_episodes))) as workers:
         if saved is None:
@@ -519,7 +524,7 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
             successes, n = evaluate(workers)
             knn_rate = successes / n
             counters["wall_time_s"] += time.perf_counter() - t0
-            record(workers, successes, n)
+            record(successes, n)
             counters["next_eval"] = config.eval_every
             checkpoint()
         while budget_left():
@@ -549,7 +554,7 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
                 t0 = time.perf_counter()
                 successes, n = evaluate(workers)
                 counters["wall_time_s"] += time.perf_counter() - t0
-                record(workers, successes, n)
+                record(successes, n)
                 while counters["next_eval"] <= counters["episodes"]:
                     counters["next_eval"] += config.eval_every
             checkpoint()
@@ -557,9 +562,4 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
             bar.set_postfix(success=f"{curve[-1]['success_rate']:.2f}",
                             train=f"{sum(e['success'] for e in new)}/{len(new)}")
     bar.close()
-    last = curve[-1]
-    return TrainingResult(episodes=counters["episodes"], env_steps=counters["env_steps"],
-                          wall_time_s=counters["wall_time_s"], success_rate=last["success_rate"],
-                          ci_low=last["ci_low"], ci_high=last["ci_high"],
-                          knn_success_rate=knn_rate, out_dir=str(out),
-                          iterations=counters["iterations"], resumed=resumed)
+    return result()
