@@ -1,13 +1,18 @@
-"""What every command shares: the scenario arguments, --json, the encoders argument."""
+"""What every command shares: the scenario arguments, --json, the encoders argument, and where
+episodes run (--backend, --ray_address)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
+from typing import TYPE_CHECKING
 
 from mimictouch_drake import INSERTION_SCENARIOS
 from mimictouch_drake.scenario import LoadScenario, Scenario
+
+if TYPE_CHECKING:
+    from mimictouch_drake.backends.backend import Backend
 
 ENCODERS_HELP = ("the encoder checkpoint directory (mimictouch train-encoders), or "
                  "random-<profile>-<seed> (e.g. random-cpu-0) for randomly initialized encoders, "
@@ -30,6 +35,23 @@ def load_scenario(args: argparse.Namespace) -> Scenario:
     """The scenario the arguments of `add_scenario_arguments` name."""
     return LoadScenario(filename=args.scenario_file, scenario_name=args.scenario_name,
                         scenario_text=args.scenario_text)
+
+
+def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
+    """--backend and --ray_address: where the command's episodes run."""
+    parser.add_argument("--backend", choices=["local", "ray"], default="local",
+                        help="where episodes run: local (default: worker processes on this "
+                             "machine) or ray (Ray actors: README, Running on a cluster)")
+    parser.add_argument("--ray_address", metavar="ADDRESS",
+                        help="with --backend ray: the cluster to join (host:port, or auto for "
+                             "the one `ray start` made; default: start a local Ray instance)")
+
+
+def open_backend(args: argparse.Namespace) -> Backend:
+    """The backend that --backend and --ray_address name (use it in a `with`)."""
+    from mimictouch_drake.backends.factory import MakeBackend
+
+    return MakeBackend(args.backend, address=args.ray_address)
 
 
 def add_json_argument(parser: argparse.ArgumentParser) -> None:

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from mimictouch_drake.cli.common import (ENCODERS_HELP, add_json_argument, add_scenario_arguments,
-                                         load_scenario, print_json)
+from mimictouch_drake.cli.common import (ENCODERS_HELP, add_backend_arguments, add_json_argument,
+                                         add_scenario_arguments, load_scenario, open_backend,
+                                         print_json)
 
 
 def _train_residual(args: argparse.Namespace) -> int:
@@ -34,13 +35,15 @@ def _train_residual(args: argparse.Namespace) -> int:
             env = ResidualEnv(scenario, encoders=encoders, library=library,
                               normalizer=ObservationNormalizer.from_library(library))
             WriteDiagramPicture(env.diagram, args.graphviz)
-    result = TrainResidual(scenario, encoders=args.encoders,
-                           library=args.library if args.base == "knn" else None,
-                           scenario_name=args.scenario_name, out=args.out,
-                           episodes=args.episodes, hours=args.hours, config=config,
-                           reward={"step_offset": args.reward_offset},
-                           processes=args.processes, device=args.device, threads=args.threads,
-                           progress=not args.no_progress)
+    with open_backend(args) as backend:
+        result = TrainResidual(scenario, encoders=args.encoders,
+                               library=args.library if args.base == "knn" else None,
+                               scenario_name=args.scenario_name, out=args.out,
+                               episodes=args.episodes, hours=args.hours, config=config,
+                               reward={"step_offset": args.reward_offset},
+                               processes=args.processes, device=args.device,
+                               threads=args.threads, progress=not args.no_progress,
+                               backend=backend)
     s = result.summary()
     print(f"train-residual on {args.scenario_name}: {s['episodes']} episodes, {s['env_steps']} "
           f"steps in {s['wall_time_s']:.0f} s{' (resumed)' if result.resumed else ''}; held-out "
@@ -80,8 +83,9 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     tr.add_argument("--reward_offset", type=float, default=0.0,
                     help="added to the reward of every unsuccessful step (default 0, the paper's "
                     "formula; -0.5 makes succeeding sooner pay more: README, Residual SAC)")
-    tr.add_argument("--processes", type=int, help="episode worker processes (default: one per "
-                    "core)")
+    tr.add_argument("--processes", type=int, help="episode workers (default: one per core, or per "
+                    "CPU of the Ray cluster); the SAC updates stay in this process")
+    add_backend_arguments(tr)
     tr.add_argument("--device", default="cpu", choices=["cpu", "cuda", "auto"],
                     help="device of the SAC updates (default cpu)")
     tr.add_argument("--threads", type=int, default=1, help="torch threads of the SAC updates "

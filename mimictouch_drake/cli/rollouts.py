@@ -9,8 +9,11 @@ import argparse
 from dataclasses import asdict
 from pathlib import Path
 
-from mimictouch_drake.cli.common import (ENCODERS_HELP, add_json_argument, add_scenario_arguments,
-                                         load_scenario, print_json)
+from mimictouch_drake.cli.common import (ENCODERS_HELP, add_backend_arguments, add_json_argument,
+                                         add_scenario_arguments, load_scenario, open_backend,
+                                         print_json)
+
+PROCESSES_HELP = ("workers (default: one per core, or per CPU of the Ray cluster, at most --n)")
 
 
 def _add_policy_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,8 +27,8 @@ def _add_policy_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--n", type=int, default=25, help="number of rollouts (default 25)")
     parser.add_argument("--seed", type=int, default=0,
                         help="rollout i starts from the start pose drawn with seed K + i")
-    parser.add_argument("--processes", type=int,
-                        help="worker processes (default: one per core, at most --n)")
+    parser.add_argument("--processes", type=int, help=PROCESSES_HELP)
+    add_backend_arguments(parser)
 
 
 def _spec(args):
@@ -54,10 +57,13 @@ def _evaluate(args) -> int:
     spec.validate()
     if args.graphviz:
         WriteRolloutDiagram(scenario, spec, args.seed, args.graphviz)
-    evaluation = Evaluate(scenario, spec, n=args.n, seed=args.seed, processes=args.processes,
-                          csv_path=args.csv, replays_dir=args.replays)
+    with open_backend(args) as backend:
+        evaluation = Evaluate(scenario, spec, n=args.n, seed=args.seed, processes=args.processes,
+                              csv_path=args.csv, replays_dir=args.replays, backend=backend)
     summary = evaluation.summary()
     print(DescribeEvaluation(f"{args.policy} on {args.scenario_name}", summary))
+    if evaluation.retried:
+        print(f"run again after their worker died: seeds {evaluation.retried}")
     print(f"outcomes written to {args.csv}")
     for label, path in evaluation.replays.items():
         print(f"replay of a {label}: {path}")
@@ -78,9 +84,11 @@ def _ablation(args) -> int:
         spec = PolicySpec("knn", library=args.library, encoders=args.encoders)
         spec.validate()
         WriteRolloutDiagram(scenario, spec, args.seed, args.graphviz)
-    rows = RunAblation(scenario, scenario_name=args.scenario_name,
-                       library=args.library, encoders=args.encoders, test=args.test, n=args.n,
-                       seed=args.seed, out_dir=args.out, processes=args.processes)
+    with open_backend(args) as backend:
+        rows = RunAblation(scenario, scenario_name=args.scenario_name,
+                           library=args.library, encoders=args.encoders, test=args.test, n=args.n,
+                           seed=args.seed, out_dir=args.out, processes=args.processes,
+                           backend=backend)
     print((Path(args.out) / "ablation.md").read_text())
     print(f"written to {args.out}/ablation.md and ablation.csv (rollouts_<setting>.csv: every "
           "rollout)")
@@ -98,8 +106,10 @@ def _pipeline(args) -> int:
 
     start = time.perf_counter()
     scenario = load_scenario(args)
-    result = RunPipeline(scenario, scenario_name=args.scenario_name, out=args.out,
-                         quick=args.quick, seed=args.seed, processes=args.processes)
+    with open_backend(args) as backend:
+        result = RunPipeline(scenario, scenario_name=args.scenario_name, out=args.out,
+                             quick=args.quick, seed=args.seed, processes=args.processes,
+                             backend=backend)
     if args.graphviz:
         spec = PolicySpec("knn", library=str(Path(args.out) / "library.npz"),
                           encoders=str(Path(args.out) / "encoders"))
@@ -140,8 +150,8 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     ab.add_argument("--n", type=int, default=25, help="rollouts per setting (default 25)")
     ab.add_argument("--seed", type=int, default=0, help="seed of the first rollout (and of the "
                     "test-set noise)")
-    ab.add_argument("--processes", type=int,
-                    help="worker processes (default: one per core, at most --n)")
+    ab.add_argument("--processes", type=int, help=PROCESSES_HELP)
+    add_backend_arguments(ab)
     ab.add_argument("--out", required=True, help="folder for ablation.md, ablation.csv and the "
                     "rollout outcomes")
     add_json_argument(ab)
@@ -157,7 +167,8 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     pipe.add_argument("--quick", action="store_true", help="a small version in a few minutes")
     pipe.add_argument("--seed", type=int, default=0, help="seed of the demos, the training and "
                       "the first rollout")
-    pipe.add_argument("--processes", type=int,
-                      help="rollout worker processes (default: one per core)")
+    pipe.add_argument("--processes", type=int, help="rollout workers (default: one per core, "
+                      "or per CPU of the Ray cluster)")
+    add_backend_arguments(pipe)
     add_json_argument(pipe)
     pipe.set_defaults(run=_pipeline)

@@ -14,12 +14,16 @@ import io
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mimictouch_drake.eval.offline import ABLATION_WEIGHTS
 from mimictouch_drake.eval.rollouts import Evaluate
 from mimictouch_drake.files import WriteAtomically
 from mimictouch_drake.policies.factory import PolicySpec
 from mimictouch_drake.scenario import Scenario
+
+if TYPE_CHECKING:
+    from mimictouch_drake.backends.backend import Backend
 
 
 @dataclass
@@ -61,9 +65,10 @@ def AblationCsv(rows: list[AblationRow]) -> str:
 def RunAblation(scenario: Scenario, *, scenario_name: str, library: str, encoders: str,
                 test: str, n: int, seed: int, out_dir: Path | str,
                 processes: int | None = None, settings: Sequence[str] = tuple(ABLATION_WEIGHTS),
-                progress: bool = True) -> list[AblationRow]:
-    """Each setting's MSE and rollouts; writes `ablation.md`, `ablation.csv` and each
-    setting's rollout outcomes (`rollouts_<setting>.csv`) into `out_dir`."""
+                progress: bool = True, backend: Backend | None = None) -> list[AblationRow]:
+    """Each setting's MSE and rollouts (on `backend`, default worker processes here); writes
+    `ablation.md`, `ablation.csv` and each setting's rollout outcomes (`rollouts_<setting>.csv`)
+    into `out_dir`."""
     from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.eval.offline import offline_mse
     from mimictouch_drake.policies.factory import LoadEncoders
@@ -86,7 +91,7 @@ def RunAblation(scenario: Scenario, *, scenario_name: str, library: str, encoder
         spec = PolicySpec("knn", library=str(library), encoders=encoders, weights=weights)
         evaluation = Evaluate(scenario, spec, n=n, seed=seed, processes=processes,
                               csv_path=out_dir / f"rollouts_{name.replace('+', '')}.csv",
-                              progress=progress)
+                              progress=progress, backend=backend)
         summary = evaluation.summary()
         rows.append(AblationRow(name, *weights, mse=float(mse[name]),
                                 successes=summary["successes"],

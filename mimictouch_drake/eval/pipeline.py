@@ -20,9 +20,13 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mimictouch_drake.files import WriteAtomically
 from mimictouch_drake.scenario import Scenario
+
+if TYPE_CHECKING:
+    from mimictouch_drake.backends.backend import Backend
 
 SETS = ("representation", "library", "test")
 
@@ -126,7 +130,8 @@ def _serials(evaluation, out: Path) -> dict | None:
 
 
 def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quick: bool = False,
-                seed: int = 0, processes: int | None = None) -> PipelineResult:
+                seed: int = 0, processes: int | None = None,
+                backend: Backend | None = None) -> PipelineResult:
     from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.eval.offline import offline_mse
     from mimictouch_drake.eval.rollouts import Evaluate
@@ -158,7 +163,8 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quic
     evaluations = {}
     for name, spec in specs.items():
         evaluations[name] = Evaluate(scenario, spec, n=size.rollouts, seed=seed,
-                                     processes=processes, csv_path=out / f"rollouts_{name}.csv")
+                                     processes=processes, csv_path=out / f"rollouts_{name}.csv",
+                                     backend=backend)
         stage(f"rollouts_{name}")
     picture = _picture(scenario, specs["knn"], seed, out)
     serials = _serials(evaluations["knn"], out)

@@ -2,9 +2,10 @@
 
 Rollout i starts from the scenario's start pose randomized with seed K + i (the paper's domain
 randomization of the robot's starting state), so the same K gives the same evaluation, and two
-policies evaluated with the same K meet the same starts. Rollouts run in worker processes
-(multiprocessing with spawn: each worker builds its own diagrams, and loads the policy's files
-once); their outcomes are those of a serial run with the same seeds.
+policies evaluated with the same K meet the same starts. Rollouts run on an execution backend
+(`backends/`: worker processes here, or Ray actors on a cluster; each worker loads the policy's
+files once, on a cluster from copies sent as bytes); their outcomes are those of a serial run
+with the same seeds, whichever backend ran them, and a rollout whose worker died is run again.
 
 The result: k/N successes with a 95% Wilson score interval, a CSV of outcomes, and on request
 standalone Meshcat replays of one success and one failure (re-run serially: an episode is
@@ -18,11 +19,9 @@ import csv
 import io
 import json
 import math
-import multiprocessing
-import os
 import time
 import typing
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -37,6 +36,7 @@ from mimictouch_drake.world import FIXTURES
 if TYPE_CHECKING:
     from pydrake.geometry import Meshcat
 
+    from mimictouch_drake.backends.backend import Backend
     from mimictouch_drake.success import InsertionOutcome
 
 RUN_FORMAT = "mimictouch_drake.rollouts"  # the .run.json beside an outcomes CSV
@@ -146,21 +146,36 @@ def RunRollout(scenario: Scenario, spec: PolicySpec, seed: int, *,
                           residual_rotation_rad=magnitudes[1])
 
 
-def _worker_init() -> None:
-    import logging
+# The policy's files a worker needs (by PolicySpec field), and the spec with the worker's copies.
+def _PolicyFiles(spec: PolicySpec) -> dict[str, str]:
+    files = {}
+    for name in ("library", "demo"):
+        if getattr(spec, name):
+            files[name] = getattr(spec, name)
+    if spec.encoders and Path(spec.encoders).is_dir():
+        from mimictouch_drake.learning.encoders import ENCODERS_FILE
 
-    logging.getLogger("drake").setLevel(logging.ERROR)
-    try:  # one process per core: torch's own threads would only compete
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:
-        pass
+        files["encoders"] = str(Path(spec.encoders) / ENCODERS_FILE)
+    if spec.residual:
+        path = Path(spec.residual)
+        files["residual"] = str(path / "residual.pt" if path.is_dir() else path)
+    return files
 
 
-def _worker_rollout(job) -> RolloutOutcome:
-    scenario_yaml, spec, seed = job
-    scenario = yaml_load_typed(schema=Scenario, data=scenario_yaml)
+def _WithFiles(spec: PolicySpec, files: dict[str, str]) -> PolicySpec:
+    changes = {k: v for k, v in files.items() if k != "encoders"}
+    if "encoders" in files:
+        changes["encoders"] = str(Path(files["encoders"]).parent)
+    return replace(spec, **changes)
+
+
+def _rollout_worker(payload: tuple[str, PolicySpec], files: dict[str, str]):
+    scenario_yaml, spec = payload
+    return yaml_load_typed(schema=Scenario, data=scenario_yaml), _WithFiles(spec, files)
+
+
+def _rollout(state, seed: int) -> RolloutOutcome:
+    scenario, spec = state
     return RunRollout(scenario, spec, seed)
 
 
@@ -169,6 +184,7 @@ class Evaluation:
     outcomes: list[RolloutOutcome]
     wall_time_s: float
     replays: dict = field(default_factory=dict)  # "success" / "failure" -> replay file
+    retried: list[int] = field(default_factory=list)  # seeds run again after their worker died
 
     @property
     def n(self) -> int:
@@ -282,16 +298,20 @@ def _write_replay(scenario: Scenario, spec: PolicySpec, seed: int, path: Path) -
 
 def Evaluate(scenario: Scenario, spec: PolicySpec, *, n: int, seed: int,
              processes: int | None = None, csv_path: str | Path | None = None,
-             replays_dir: str | Path | None = None, progress: bool = True) -> Evaluation:
-    """Runs rollouts with seeds seed .. seed + n - 1 in `processes` worker processes (default:
-    one per core, at most n; 1 runs them here, serially). Writes replays of the first success
-    and the first failure into `replays_dir` when given.
+             replays_dir: str | Path | None = None, progress: bool = True,
+             backend: Backend | None = None) -> Evaluation:
+    """Runs rollouts with seeds seed .. seed + n - 1 on `backend` (default: worker processes
+    here) in `processes` workers (default: one per core, or per CPU of the Ray cluster, at most
+    n; 1 on the local backend runs them here, serially). Writes replays of the first success
+    and the first failure into `replays_dir` when given (here, serially).
 
     With `csv_path`, the outcomes are written there (atomically) as each rollout finishes, with
     a `.run.json` beside it naming the run, so an interrupted evaluation loses nothing: run it
     again with the same scenario and policy and only the missing seeds are run. A CSV that
     belongs to another run, or to none, is an error, never overwritten."""
     from tqdm import tqdm
+
+    from mimictouch_drake.backends.local import LocalBackend
 
     spec.validate()
     if n <= 0:
@@ -301,6 +321,7 @@ def Evaluate(scenario: Scenario, spec: PolicySpec, *, n: int, seed: int,
     if processes is not None and processes < 1:
         raise ValueError(f"processes: must be >= 1, got {processes}")
     scenario.validate()
+    backend = backend if backend is not None else LocalBackend()
     seeds = range(seed, seed + n)
     done: dict[int, RolloutOutcome] = {}
     if csv_path is not None:
@@ -309,33 +330,27 @@ def Evaluate(scenario: Scenario, spec: PolicySpec, *, n: int, seed: int,
         done = _ResumeFrom(csv_path, identity, seeds)
         WriteAtomically(_Journal(csv_path), json.dumps(identity, indent=1).encode())
     todo = [s for s in seeds if s not in done]
-    processes = min(len(todo) or 1, processes or os.cpu_count() or 1)
     start = time.perf_counter()
-    bar = tqdm(total=n, initial=n - len(todo), desc=f"rollouts {spec.kind}", unit="rollout",
-               disable=not progress)
-
-    def finished(outcome: RolloutOutcome) -> None:
-        done[outcome.seed] = outcome
-        if csv_path is not None:
-            WriteAtomically(csv_path, OutcomesCsv(sorted(done.values(), key=lambda o: o.seed))
-                            .encode())
-        bar.update(1)
-
-    try:
-        if processes == 1:
-            for s in todo:
-                finished(RunRollout(scenario, spec, s))
-        elif todo:
-            text = yaml_dump_typed(scenario)
-            context = multiprocessing.get_context("spawn")
-            with context.Pool(processes, initializer=_worker_init) as pool:
-                for outcome in pool.imap_unordered(_worker_rollout,
-                                                   [(text, spec, s) for s in todo]):
-                    finished(outcome)
-    finally:
-        bar.close()
+    retried = []
+    if todo:
+        workers = min(len(todo), processes or backend.default_workers())
+        bar = tqdm(total=n, initial=n - len(todo), desc=f"rollouts {spec.kind}", unit="rollout",
+                   disable=not progress)
+        try:
+            with backend.pool(_rollout_worker, (yaml_dump_typed(scenario), spec),
+                              files=_PolicyFiles(spec), workers=workers,
+                              describe=lambda s: f"rollout seed {s}") as pool:
+                for _, outcome in pool.results(_rollout, todo):
+                    done[outcome.seed] = outcome
+                    if csv_path is not None:
+                        WriteAtomically(csv_path, OutcomesCsv(
+                            sorted(done.values(), key=lambda o: o.seed)).encode())
+                    bar.update(1)
+                retried = sorted({todo[r.index] for r in pool.retries})
+        finally:
+            bar.close()
     outcomes = [done[s] for s in seeds]
-    evaluation = Evaluation(outcomes, time.perf_counter() - start)
+    evaluation = Evaluation(outcomes, time.perf_counter() - start, retried=retried)
     if replays_dir is not None:
         for label, wanted in (("success", True), ("failure", False)):
             chosen = next((o for o in outcomes if o.success == wanted), None)

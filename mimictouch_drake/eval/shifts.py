@@ -16,20 +16,23 @@ from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.world import SHIFT_SCENARIOS
 
 if TYPE_CHECKING:
+    from mimictouch_drake.backends.backend import Backend
     from mimictouch_drake.learning.encoders import Encoders
 
 
 def EvaluateShifts(spec: PolicySpec, *, n: int, seed: int,
                    directions: Sequence[str] = tuple(SHIFT_SCENARIOS),
                    scenario_file: Path | str = INSERTION_SCENARIOS, processes: int | None = None,
-                   progress: bool = False) -> dict[str, Evaluation]:
+                   progress: bool = False,
+                   backend: Backend | None = None) -> dict[str, Evaluation]:
     """{direction: Evaluation} of `spec` with rollout seeds seed .. seed + n - 1 in each of
-    `directions` (keys of SHIFT_SCENARIOS)."""
+    `directions` (keys of SHIFT_SCENARIOS), on `backend` (default: worker processes here)."""
     unknown = [d for d in directions if d not in SHIFT_SCENARIOS]
     if unknown:
         raise ValueError(f"directions: {unknown} not among {list(SHIFT_SCENARIOS)}")
     return {d: Evaluate(LoadScenario(filename=scenario_file, scenario_name=SHIFT_SCENARIOS[d]),
-                        spec, n=n, seed=seed, processes=processes, progress=progress)
+                        spec, n=n, seed=seed, processes=processes, progress=progress,
+                        backend=backend)
             for d in directions}
 
 

@@ -1,19 +1,21 @@
-"""Episodes of the residual environment, run in worker processes (one per core).
+"""Episodes of the residual environment, run by the workers of an execution backend (`backends/`:
+worker processes here, one per core, or Ray actors on a cluster).
 
-Each worker builds its `ResidualEnv` once (the diagram and the simulator) and then runs whole
-episodes for the learner: given the actor's parameters, a start seed and a noise seed, it returns
-the transitions. An episode depends only on those (the environment is reset from its defaults), so
-which worker runs it does not matter: the learner gets the same data from any number of workers.
+Each worker builds its `ResidualEnv` once (the diagram and the simulator; on a cluster from copies
+of the library and encoders sent as bytes) and then runs whole episodes for the learner: given the
+actor's parameters, a start seed and a noise seed, it returns the transitions. An episode depends
+only on those (the environment is reset from its defaults), so which worker runs it does not
+matter: the learner gets the same data from any number of workers, on either backend.
 
 `EnvSpec` is what a worker needs to build the environment: plain data, so it pickles.
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import time
 from collections.abc import Iterable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -21,9 +23,11 @@ import torch
 from numpy.typing import ArrayLike
 from torch import nn
 
+from mimictouch_drake.backends.backend import KeepRandomState  # noqa: F401 (its old home)
 from mimictouch_drake.policies.residual.actor import ResidualActor
 
 if TYPE_CHECKING:
+    from mimictouch_drake.backends.backend import Backend
     from mimictouch_drake.rl.env import ResidualEnv
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # Stable-Baselines3's SAC clamps log_std to these
@@ -132,84 +136,67 @@ def RunEpisode(env: ResidualEnv, params: dict | None, *, start_seed: int, noise_
             "reset_time_s": info["reset_time_s"], "wall_time_s": time.perf_counter() - start}
 
 
-_env = None
+def _EnvFiles(spec: EnvSpec) -> dict[str, str]:
+    """The files a worker needs to build the environment (by EnvSpec field)."""
+    files = {"library": spec.library} if spec.library else {}
+    if Path(spec.encoders).is_dir():
+        from mimictouch_drake.learning.encoders import ENCODERS_FILE
+
+        files["encoders"] = str(Path(spec.encoders) / ENCODERS_FILE)
+    return files
 
 
-def _init_worker(spec: EnvSpec) -> None:
-    global _env
-    import logging
-
-    logging.getLogger("drake").setLevel(logging.ERROR)
-    torch.set_num_threads(1)
-    _env = MakeEnv(spec)
+def _env_worker(spec: EnvSpec, files: dict[str, str]) -> ResidualEnv:
+    changes = {"library": files["library"]} if "library" in files else {}
+    if "encoders" in files:
+        changes["encoders"] = str(Path(files["encoders"]).parent)
+    return MakeEnv(replace(spec, **changes))
 
 
-def _run(job) -> dict:
+def _episode(env: ResidualEnv, job: tuple) -> dict:
     params, start_seed, noise_seed, deterministic = job
-    return RunEpisode(_env, params, start_seed=start_seed, noise_seed=noise_seed,
+    return RunEpisode(env, params, start_seed=start_seed, noise_seed=noise_seed,
                       deterministic=deterministic)
 
 
-class KeepRandomState:
-    """Restores torch's, numpy's and Python's global random states on exit."""
-
-    def __enter__(self):
-        import random
-
-        self._state = (torch.get_rng_state(), np.random.get_state(), random.getstate())
-        return self
-
-    def __exit__(self, *exc):
-        import random
-
-        torch.set_rng_state(self._state[0])
-        np.random.set_state(self._state[1])
-        random.setstate(self._state[2])
-        return False
-
-
 class EpisodeWorkers:
-    """`processes` worker processes, each with its own environment; `processes` 1 runs the
-    episodes here. Use as a context manager."""
+    """`processes` workers of `backend` (default: worker processes here), each with its own
+    environment; on the local backend, `processes` 1 runs the episodes here. Use as a context
+    manager."""
 
-    def __init__(self, spec: EnvSpec, processes: int):
+    def __init__(self, spec: EnvSpec, processes: int, *, backend: Backend | None = None):
         if processes < 1:
             raise ValueError(f"processes: must be >= 1, got {processes}")
-        self.spec, self.processes = spec, processes
+        if backend is None:
+            from mimictouch_drake.backends.local import LocalBackend
+
+            backend = LocalBackend()
+        self.spec, self.processes, self.backend = spec, processes, backend
         self._pool = None
-        self._local = None
 
     def __enter__(self):
-        if self.processes == 1:
-            with KeepRandomState():  # building encoders may seed torch; the learner's RNG stays
-                self._local = MakeEnv(self.spec)
-        else:
-            from concurrent.futures import ProcessPoolExecutor
-
-            # An executor, not a Pool: a worker that dies (or fails to build its environment)
-            # raises BrokenProcessPool here instead of being replaced while its episode is lost.
-            self._pool = ProcessPoolExecutor(
-                self.processes, mp_context=multiprocessing.get_context("spawn"),
-                initializer=_init_worker, initargs=(self.spec,))
+        self._pool = self.backend.pool(
+            _env_worker, self.spec, files=_EnvFiles(self.spec), workers=self.processes,
+            describe=lambda job: f"episode from start seed {job[1]}")
+        self._pool.__enter__()
         return self
 
     def __exit__(self, *exc):
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.__exit__(*exc)
         return False
+
+    @property
+    def retries(self) -> list:
+        """The episodes run again after their worker died (backends.backend.Retry each)."""
+        return self._pool.retries if self._pool is not None else []
 
     def run(self, jobs: Iterable[tuple]) -> list[dict]:
         """jobs: (params, start_seed, noise_seed, deterministic) each; results in job order."""
-        jobs = list(jobs)
-        if self._pool is None:  # at one torch thread, as in a worker: the same numbers
-            threads = torch.get_num_threads()
-            torch.set_num_threads(1)
-            try:
-                return [RunEpisode(self._local, p, start_seed=s, noise_seed=n, deterministic=d)
-                        for p, s, n, d in jobs]
-            finally:
-                torch.set_num_threads(threads)
-        return list(self._pool.map(_run, jobs))
+        if self._pool is None:
+            raise RuntimeError("EpisodeWorkers: use it as a context manager (with ... as workers)")
+        return self._pool.map(_episode, list(jobs))
 
 
 def spec_dict(spec: EnvSpec) -> dict:

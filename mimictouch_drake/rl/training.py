@@ -26,7 +26,6 @@ import csv
 import io
 import json
 import math
-import os
 import random
 import time
 from dataclasses import asdict, dataclass, field
@@ -39,6 +38,7 @@ import torch
 from mimictouch_drake.files import WriteAtomically
 
 if TYPE_CHECKING:
+    from mimictouch_drake.backends.backend import Backend
     from mimictouch_drake.policies.residual.observation import ObservationNormalizer
     from mimictouch_drake.scenario import Scenario
 
@@ -361,14 +361,17 @@ def TrainResidual(scenario: Scenario, *, encoders: str, out: str | Path, library
                   hours: float | None = None, config: TrainingConfig | None = None,
                   reward: dict | None = None, processes: int | None = None,
                   device: str = "cpu", threads: int = 1,
-                  progress: bool = True) -> TrainingResult:
+                  progress: bool = True, backend: Backend | None = None) -> TrainingResult:
     """Trains (or resumes training) a residual policy on `scenario` over the kNN policy of
     `library` (None: the scripted insertion) until `episodes` training episodes or `hours` of
     wall time (at least one of them), writing into `out` (see the module docstring).
 
     `threads`: torch's threads for the SAC updates on the CPU. 1 by default: on this 2-core
     machine, loaded by other work, an update took 48 ms at one thread and 827 ms at two (OpenMP's
-    threads wait for each other when one of them is not scheduled)."""
+    threads wait for each other when one of them is not scheduled).
+
+    `backend`: where the episodes run (default: `processes` worker processes here, one per core;
+    a `RayBackend` runs them on Ray actors); the SAC updates stay in this process, on `device`."""
     from mimictouch_drake.policies.residual.reward import RewardConfig
 
     config = config if config is not None else TrainingConfig()
@@ -392,7 +395,8 @@ def TrainResidual(scenario: Scenario, *, encoders: str, out: str | Path, library
     try:
         return _Train(scenario, encoders=encoders, out=out, library=library,
                       scenario_name=scenario_name, episodes=episodes, hours=hours, config=config,
-                      reward=reward, processes=processes, device=device, progress=progress)
+                      reward=reward, processes=processes, device=device, progress=progress,
+                      backend=backend)
     finally:
         torch.set_num_threads(previous)
 
@@ -400,7 +404,7 @@ def TrainResidual(scenario: Scenario, *, encoders: str, out: str | Path, library
 def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str | None,
            scenario_name: str, episodes: int | None, hours: float | None,
            config: TrainingConfig, reward: dict, processes: int | None, device: str,
-           progress: bool) -> TrainingResult:
+           progress: bool, backend: Backend | None = None) -> TrainingResult:
     from pydrake.common.yaml import yaml_dump_typed
     from tqdm import tqdm
 
@@ -410,7 +414,11 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
     from mimictouch_drake.policies.residual.observation import ObservationNormalizer
     from mimictouch_drake.rl.collect import ActorParameters, EnvSpec, EpisodeWorkers
 
-    processes = processes or os.cpu_count() or 1
+    if backend is None:
+        from mimictouch_drake.backends.local import LocalBackend
+
+        backend = LocalBackend()
+    processes = processes or backend.default_workers()
     scenario.validate()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -504,7 +512,8 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
                unit="episode", disable=not progress)
     resumed = saved is not None
     with EpisodeWorkers(spec, min(processes, max(config.episodes_per_iteration,
-                                                 config.eval_episodes))) as workers:
+                                                 config.eval_episodes)),
+                        backend=backend) as workers:
         if saved is None:
             t0 = time.perf_counter()
             seeds = [(None, config.training_start_seed(-1 - i), 0, True)

@@ -1,0 +1,143 @@
+"""The local backend: worker processes on this machine (spawned, each building its state once at
+its first job), or this process itself for one worker.
+
+At most one job per worker is in flight, so when a worker process dies (the executor then fails
+every job in flight with BrokenProcessPool) the jobs lost are the ones that were running: they
+are run again in a new set of processes. Leaving the pool on an exception terminates its
+processes instead of waiting for their episodes to end.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import time
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from mimictouch_drake.backends.backend import (Backend, KeepRandomState, PrepareWorkerProcess,
+                                               Run, Setup, TimedRun, WorkerPool)
+
+# In a worker process: its pool's setup, payload and files, and the state once built.
+_worker: dict = {}
+
+
+def _init_worker(setup: Setup, payload: Any, files: dict[str, str]) -> None:
+    PrepareWorkerProcess()
+    _worker.clear()
+    _worker.update(setup=setup, payload=payload, files=files)
+
+
+def _run_job(run: Run, job: Any) -> tuple[Any, float]:
+    # The state is built at the first job, not in the initializer: an error there (a bad file)
+    # then comes back with the job, instead of breaking the pool.
+    if "state" not in _worker:
+        _worker["state"] = _worker["setup"](_worker["payload"], _worker["files"])
+    return TimedRun(run, _worker["state"], job)
+
+
+class LocalPool(WorkerPool):
+    """`workers` spawned processes, or this process when `workers` is 1."""
+
+    def __init__(self, setup: Setup, payload: Any, *, files: dict[str, str], workers: int,
+                 describe: Callable[[Any], str] | None = None):
+        super().__init__(setup, payload, files=files, workers=workers, describe=describe)
+        self._executor = None
+        self._state = None
+
+    def __enter__(self):
+        if self.workers == 1:
+            with KeepRandomState():  # building encoders may seed torch; the caller's RNG stays
+                self._state = self.setup(self.payload, self.files)
+        else:
+            self._executor = self._new_executor()
+        return self
+
+    def __exit__(self, exc_type, *exc):
+        if self._executor is not None:
+            self._stop(terminate=exc_type is not None)
+        return False
+
+    def _new_executor(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_init_worker,
+                                   initargs=(self.setup, self.payload, self.files))
+
+    def _stop(self, *, terminate: bool) -> None:
+        executor, self._executor = self._executor, None
+        if not terminate:
+            executor.shutdown(wait=True, cancel_futures=True)
+            return
+        # Python 3.14 has executor.terminate_workers(); before it, the processes themselves.
+        processes = list((executor._processes or {}).values())
+        for p in processes:
+            p.terminate()
+        for p in processes:
+            p.join(timeout=5)
+            if p.is_alive():
+                p.kill()
+        executor.shutdown(wait=False, cancel_futures=True)
+
+    def results(self, run: Run, jobs: Sequence) -> Iterator[tuple[int, Any]]:
+        jobs = list(jobs)
+        if self._executor is None and self.workers == 1:
+            yield from self._here(run, jobs)
+            return
+        if self._executor is None:
+            raise RuntimeError("LocalPool: use it as a context manager (with ... as pool)")
+        pending, running = deque(range(len(jobs))), {}  # future -> (index, when sent)
+        tries = [0] * len(jobs)
+        while pending or running:
+            while pending and len(running) < self.workers:
+                i = pending.popleft()
+                running[self._executor.submit(_run_job, run, jobs[i])] = (i, time.perf_counter())
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            broken = any(isinstance(f.exception(), BrokenProcessPool) for f in done)
+            finished = list(running) if broken else list(done)
+            lost = []
+            for future in finished:
+                i, sent = running.pop(future)
+                error = future.exception()  # after a break every future ends soon
+                if isinstance(error, BrokenProcessPool):
+                    lost.append(i)
+                    continue
+                if error is not None:
+                    raise error
+                result, seconds = future.result()
+                self.timings[i] = (seconds, time.perf_counter() - sent)
+                yield i, result
+            if lost:
+                self._lost(lost, jobs, tries, "a worker process ended abruptly")
+                self._stop(terminate=True)
+                self._executor = self._new_executor()
+                pending.extendleft(reversed(lost))
+
+    def _here(self, run: Run, jobs: list) -> Iterator[tuple[int, Any]]:
+        """The jobs in this process, in order, at one torch thread as in a worker."""
+        import torch
+
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            for i, job in enumerate(jobs):
+                result, seconds = TimedRun(run, self._state, job)
+                self.timings[i] = (seconds, seconds)
+                yield i, result
+        finally:
+            torch.set_num_threads(threads)
+
+
+class LocalBackend(Backend):
+    """Worker processes on this machine: one per core by default."""
+
+    kind = "local"
+
+    def default_workers(self) -> int:
+        return os.cpu_count() or 1
+
+    def pool(self, setup: Setup, payload: Any, *, files: dict[str, str] | None = None,
+             workers: int, describe: Callable[[Any], str] | None = None) -> LocalPool:
+        return LocalPool(setup, payload, files=files or {}, workers=workers, describe=describe)

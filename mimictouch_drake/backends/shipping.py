@@ -1,0 +1,44 @@
+"""Files sent to the workers as bytes: a node of a cluster may not have the driver's paths.
+
+`PackFiles` reads each named file once, on the driver; the Ray backend puts the result into
+Ray's object store, and each worker writes its copies with `UnpackFiles` into a folder of its
+own and builds its state from there. Only the files named are sent (a policy's library, its
+encoders' `encoders.pt`, a residual's `residual.pt`), never the folders around them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from mimictouch_drake.files import WriteAtomically
+
+
+@dataclass(frozen=True)
+class ShippedFile:
+    name: str  # the file's own name (its folder is not kept)
+    data: bytes
+
+
+def PackFiles(files: dict[str, str]) -> dict[str, ShippedFile]:
+    """{name: the file's name and bytes} of {name: path}; a path that is not a file is an error
+    naming it."""
+    packed = {}
+    for key, path in files.items():
+        p = Path(path)
+        if not p.is_file():
+            raise ValueError(f"{key}: {path} is not a file (it is to be sent to the workers)")
+        packed[key] = ShippedFile(p.name, p.read_bytes())
+    return packed
+
+
+def UnpackFiles(packed: dict[str, ShippedFile], root: Path) -> dict[str, str]:
+    """Writes each file to root/<name>/<its file name> and returns {name: that path}."""
+    paths = {}
+    for key, shipped in packed.items():
+        if Path(shipped.name).name != shipped.name or shipped.name in ("", ".", ".."):
+            raise ValueError(f"{key}: {shipped.name!r} is not a plain file name")
+        path = Path(root) / key / shipped.name
+        WriteAtomically(path, shipped.data)
+        paths[key] = str(path)
+    return paths
