@@ -1,7 +1,8 @@
 """The `mimictouch` command line, one module per command group.
 
   app.py       MakeParser and main (the `mimictouch` entry point; `python -m mimictouch_drake.cli`)
-  common.py    what every command shares: the scenario arguments, --json, the encoders argument
+  common.py    what every command shares: the scenario arguments, --json, the encoders argument,
+               --backend and --ray_address
   station.py   simulate, diagram, sim-driver
   demos.py     collect, paper-sets, ingest, dataset info
   encoders.py  train-encoders, eval-encoders

@@ -14,6 +14,9 @@ from mimictouch_drake.cli import demos, encoders, policy, residual, rollouts, st
 # Each command group's module adds its subcommands with `add_commands(commands)`.
 COMMAND_GROUPS = (station, demos, encoders, policy, rollouts, residual)
 
+# The signal that is ending the command, once one is (see _end_on_sigterm).
+_ending: list[int] = []
+
 
 def MakeParser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -31,6 +34,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # Drake's notices (e.g. that TAMSI, which a scenario may still pick, is deprecated).
     logging.getLogger("drake").setLevel(logging.ERROR)
     args = MakeParser().parse_args(argv)
+    _ending.clear()
     previous = _end_on_sigterm()
     try:
         return args.run(args)
@@ -41,6 +45,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"mimictouch {args.command}: interrupted; what had finished is kept (running the "
               "same command again continues)", file=sys.stderr)
         return 130
+    except SystemExit:
+        if not _ending:
+            raise
+        # Ray's waits turn the SystemExit of our handler into SystemExit(1): the code is ours.
+        print(f"mimictouch {args.command}: terminated; what had finished is kept (running the "
+              "same command again continues)", file=sys.stderr)
+        return 128 + _ending[0]
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
@@ -54,6 +65,7 @@ def _end_on_sigterm():
         return None
 
     def end(signum, frame):
+        _ending.append(signum)
         raise SystemExit(128 + signum)
 
     return signal.signal(signal.SIGTERM, end)
