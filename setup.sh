@@ -15,5 +15,6 @@ fi
 .venv/bin/python -m pip install -q --upgrade pip
 # torch and torchvision first, pinned to the builds that lie on this machine's disk.
 .venv/bin/python -m pip install -q "torch==2.14.1" "torchvision==0.29.1"
-.venv/bin/python -m pip install -q -e ".[test]"
+# ray: the optional backend for clusters (--backend ray); its tests run it on a local instance.
+.venv/bin/python -m pip install -q -e ".[test,ray]"
 echo "setup: done (.venv)"

@@ -192,10 +192,16 @@ class EpisodeWorkers:
         """The episodes run again after their worker died (backends.backend.Retry each)."""
         return self._pool.retries if self._pool is not None else []
 
+    @property
+    def timings(self) -> dict[int, tuple[float, float]]:
+        """Of the last `run`: job index -> (seconds in the worker, seconds to its result)."""
+        return self._pool.timings if self._pool is not None else {}
+
     def run(self, jobs: Iterable[tuple]) -> list[dict]:
         """jobs: (params, start_seed, noise_seed, deterministic) each; results in job order."""
         if self._pool is None:
             raise RuntimeError("EpisodeWorkers: use it as a context manager (with ... as workers)")
+        self._pool.timings.clear()
         return self._pool.map(_episode, list(jobs))
 
 
