@@ -64,6 +64,9 @@ class _Worker:
             raise self._error
         return TimedRun(run, self._state, job)
 
+    def close(self) -> None:
+        shutil.rmtree(self._folder, ignore_errors=True)
+
 
 class RayPool(WorkerPool):
     """`workers` actors of one CPU each (at most the cluster's CPUs)."""
@@ -91,7 +94,12 @@ class RayPool(WorkerPool):
             raise
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, exc_type, *exc):
+        if exc_type is None:  # the actors remove their copies of the files first
+            try:
+                self._backend.ray.get([a.close.remote() for a in self._actors], timeout=30)
+            except Exception:  # noqa: BLE001 - an actor gone: its folder stays in /tmp
+                pass
         self._kill_all()
         return False
 
