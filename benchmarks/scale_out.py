@@ -68,6 +68,7 @@ def _measure(backend, workers: int, per_worker: int, scenario: Scenario,
             wall = time.perf_counter() - t1
             timings = list(pool.timings.values())
         successes = sum(r["success"] for r in results)
+        steps = statistics.mean(r["steps"] for r in results)
     else:
         with backend.pool(_rollout_setup, yaml_dump_typed(scenario), workers=workers,
                           describe=lambda s: f"rollout seed {s}") as pool:
@@ -79,12 +80,14 @@ def _measure(backend, workers: int, per_worker: int, scenario: Scenario,
             wall = time.perf_counter() - t1
             timings = list(pool.timings.values())
         successes = sum(r["success"] for r in results)
+        steps = statistics.mean(r["steps"] for r in results)
     own = statistics.mean(t[0] for t in timings)
     overhead = statistics.mean(t[1] - t[0] for t in timings)
     n = workers * per_worker
     return {"backend": backend.kind, "workers": workers, "jobs": n, "wall_s": wall,
             "per_hour": 3600.0 * n / wall, "own_s": own, "overhead_s": overhead,
-            "overhead_fraction": overhead / own, "startup_s": startup, "successes": successes}
+            "overhead_fraction": overhead / own, "startup_s": startup, "successes": successes,
+            "steps": steps}
 
 
 def _env_spec(scenario: Scenario, normalizer):  # noqa: ANN202
@@ -94,14 +97,15 @@ def _env_spec(scenario: Scenario, normalizer):  # noqa: ANN202
                    normalizer=normalizer.to_dict(), reward={})
 
 
-def Projection(rows: list[dict], workers: int) -> dict:
-    """Jobs per hour on `workers` Ray workers from the Ray rows' measured own time and overhead."""
+def Projection(rows: list[dict], workers: int, update_s: float | None = None) -> dict:
+    """Jobs per hour on `workers` Ray workers from the Ray rows' measured own time and overhead;
+    with `update_s` (episodes), also the cap the learner's SAC updates put on training."""
     ray_rows = [r for r in rows if r["backend"] == "ray"] or rows
     own = min(r["own_s"] for r in ray_rows)  # the least loaded measurement of the job itself
     overhead = max(r["overhead_s"] for r in ray_rows)
-    return {"workers": workers, "per_hour": workers * 3600.0 / (own + overhead),
-            "own_s": own, "overhead_s": overhead,
-            "assumptions": [
+    projection = {"workers": workers, "per_hour": workers * 3600.0 / (own + overhead),
+                  "own_s": own, "overhead_s": overhead}
+    projection["assumptions"] = [
                 f"one worker per core, each core as fast as the fastest measured here ({own:.2f} s "
                 "per job)",
                 f"the largest overhead per job measured here ({1000 * overhead:.1f} ms) holds on "
@@ -110,8 +114,17 @@ def Projection(rows: list[dict], workers: int) -> dict:
                 "enough jobs to keep every worker busy (a round of N jobs on W workers takes "
                 "ceil(N / W) job times: 100 rollouts on 64 workers is 2 rounds)",
                 "the driver keeps up: per rollout it rewrites the outcomes CSV; for residual "
-                "SAC the learner's updates (about 50 ms per environment step at one update per "
-                "step, docs/residual.md) run between collections and are not in this figure"]}
+                "SAC the learner's updates run between collections and are not in this figure"]
+    if update_s is not None:
+        steps = statistics.mean(r["steps"] for r in rows)
+        projection["learner_cap_per_hour"] = 3600.0 / (steps * update_s)
+        projection["assumptions"].append(
+            f"training, not collection alone: at one SAC update per environment step "
+            f"({1000 * update_s:.0f} ms each, --update_s) and {steps:.0f} steps per episode the "
+            f"one learner caps training at {projection['learner_cap_per_hour']:.0f} episodes "
+            "per hour whatever the workers (a GPU, --device cuda, or fewer updates per step "
+            "raise it)")
+    return projection
 
 
 def main() -> None:
@@ -125,6 +138,9 @@ def main() -> None:
                         help="residual episodes instead of rollouts")
     parser.add_argument("--ray_address", help="the Ray cluster to join (default: a local one)")
     parser.add_argument("--project", type=int, default=64, help="workers of the projection")
+    parser.add_argument("--update_s", type=float, default=0.048,
+                        help="with --episodes: one SAC update's time for the learner's cap "
+                             "(default 48 ms: docs/residual.md, CPU, one torch thread)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     logging.getLogger("drake").setLevel(logging.ERROR)
@@ -149,7 +165,7 @@ def main() -> None:
     for r in rows:
         first = next(x for x in rows if x["backend"] == r["backend"])
         r["speedup"] = r["per_hour"] / first["per_hour"]
-    projection = Projection(rows, args.project)
+    projection = Projection(rows, args.project, args.update_s if args.episodes else None)
     what = "episodes" if args.episodes else "rollouts"
     print(f"\n| backend | workers | {what} per hour | speed-up | own time per job | overhead "
           "per job | start-up |")
