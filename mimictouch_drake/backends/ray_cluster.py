@@ -44,13 +44,32 @@ def RequireRay() -> ModuleType:
     return ray
 
 
+FOLDER_PREFIX = "mimictouch-worker-"  # + the actor's pid: its copies of the pool's files
+
+
+def _RemoveFoldersOfGoneWorkers() -> None:
+    """Removes the folders of this node's actors that were killed (a killed actor cannot remove
+    its own), as a new actor starts."""
+    for folder in Path(tempfile.gettempdir()).glob(FOLDER_PREFIX + "*-*"):
+        pid = folder.name[len(FOLDER_PREFIX):].split("-", 1)[0]
+        if not pid.isdigit():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            shutil.rmtree(folder, ignore_errors=True)
+        except PermissionError:  # another user's live process
+            pass
+
+
 class _Worker:
     """A Ray actor: the state of its pool, built once, and the jobs run on it."""
 
     def __init__(self):
         PrepareWorkerProcess()
         self._state, self._error = None, None
-        self._folder = tempfile.mkdtemp(prefix="mimictouch-worker-")
+        _RemoveFoldersOfGoneWorkers()
+        self._folder = tempfile.mkdtemp(prefix=f"{FOLDER_PREFIX}{os.getpid()}-")
         atexit.register(shutil.rmtree, self._folder, ignore_errors=True)
 
     def setup(self, setup: Setup, payload: Any, packed: dict) -> None:
