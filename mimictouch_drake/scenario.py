@@ -14,6 +14,7 @@ controller's and the scripted insertion's sections, the Scenario that holds them
 """
 
 
+import copy
 import dataclasses
 import typing
 from dataclasses import dataclass, field
@@ -252,3 +253,11 @@ def LoadScenario(*, filename: str | Path | None = None, scenario_name: str | Non
     except (RuntimeError, ValueError) as e:
         raise ScenarioError(f"{where}: {e}") from None
     return scenario
+
+
+def RolloutScenario(scenario: Scenario, seed: int) -> Scenario:
+    """The scenario of one rollout (or residual episode): its start pose randomized with `seed`."""
+    s = copy.deepcopy(scenario)
+    s.start.seed = int(seed)
+    s.validate()
+    return s

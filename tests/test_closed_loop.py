@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import EventStatus
 
-from mimictouch_drake.eval.rollouts import RolloutScenario
+from mimictouch_drake.scenario import RolloutScenario
 from mimictouch_drake.policies.open_loop import OpenLoopPolicy
 from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.simulation import InsertionEpisode

@@ -84,7 +84,7 @@ def test_the_quick_pipeline_runs_and_every_number_in_its_report_comes_from_the_f
                       seed=0)["library"]
     assert f"| offline MSE (noisy test set) | {mse:.4f} |" in report
     from mimictouch_drake.eval.pipeline import POLICIES, SuccessCell
-    from mimictouch_drake.eval.statistics import FisherExactP
+    from mimictouch_drake.statistics import FisherExactP
     from mimictouch_drake.world import SHIFT_SCENARIOS
 
     def cell(path, seeds):

@@ -105,7 +105,7 @@ def _synthetic_library(path, encoders):
 
 
 def _actions_of(scenario, spec, seed):
-    from mimictouch_drake.eval.rollouts import RolloutScenario
+    from mimictouch_drake.scenario import RolloutScenario
     from mimictouch_drake.policies.factory import MakePolicy, MakeResidual
     from mimictouch_drake.simulation import InsertionEpisode
 

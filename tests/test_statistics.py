@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from mimictouch_drake.eval.statistics import FisherExactP, WilsonInterval
+from mimictouch_drake.statistics import FisherExactP, WilsonInterval
 
 
 def test_wilson_interval_matches_the_textbook_values():

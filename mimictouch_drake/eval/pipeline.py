@@ -24,11 +24,15 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mimictouch_drake import INSERTION_SCENARIOS
 from mimictouch_drake.files import WriteAtomically
 from mimictouch_drake.scenario import Scenario
 from mimictouch_drake.world import SHIFT_SCENARIOS
+
+if TYPE_CHECKING:
+    from mimictouch_drake.backends.backend import Backend
 
 SETS = ("representation", "library", "test")
 
@@ -120,7 +124,8 @@ def _library(out: Path, encoders_dir: str, result):
 
 
 def _residual(scenario, scenario_name: str, out: Path, library_path: Path, encoders_dir: str,
-              size: PipelineSize, seed: int, processes: int | None) -> dict:
+              size: PipelineSize, seed: int, processes: int | None,
+              backend: Backend | None) -> dict:
     """Trains (or resumes) the residual over the frozen kNN policy; its summary and curve."""
     from mimictouch_drake.rl.training import TrainingConfig, TrainResidual
 
@@ -128,7 +133,7 @@ def _residual(scenario, scenario_name: str, out: Path, library_path: Path, encod
                            scenario_name=scenario_name, out=out / "rl",
                            episodes=size.rl_episodes, hours=size.rl_hours,
                            config=TrainingConfig(seed=seed, **size.rl_training),
-                           reward=RL_REWARD, processes=processes)
+                           reward=RL_REWARD, processes=processes, backend=backend)
     return {**result.summary(), "iterations": result.iterations, "reward": RL_REWARD,
             "curve": "rl/learning_curve.png"}
 
@@ -163,16 +168,18 @@ def _serials(evaluation, out: Path) -> dict | None:
 
 def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quick: bool = False,
                 seed: int = 0, processes: int | None = None,
-                scenario_file: Path | str = INSERTION_SCENARIOS) -> PipelineResult:
-    """Runs every stage whose output is missing in `out` (see the module docstring); the Shift
-    directions are the scenarios of `scenario_file` named in `world.SHIFT_SCENARIOS`."""
+                scenario_file: Path | str = INSERTION_SCENARIOS,
+                backend: Backend | None = None) -> PipelineResult:
+    """Runs every stage whose output is missing in `out` (see the module docstring) on `backend`
+    (default: worker processes here); the Shift directions are the scenarios of `scenario_file`
+    named in `world.SHIFT_SCENARIOS`."""
     import numpy as np
 
     from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.eval.offline import offline_mse
     from mimictouch_drake.eval.rollouts import Evaluate
     from mimictouch_drake.eval.shifts import EvaluateShifts
-    from mimictouch_drake.eval.statistics import FisherExactP
+    from mimictouch_drake.statistics import FisherExactP
     from mimictouch_drake.policies.factory import PolicySpec
 
     size = QUICK if quick else FULL
@@ -197,7 +204,7 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quic
                       seed=seed)["library"]
     stage("offline_mse")
     residual = _residual(scenario, scenario_name, out, library_path, encoders_dir, size, seed,
-                         processes)
+                         processes, backend)
     stage("residual_sac")
     specs = {"openloop": PolicySpec("openloop", demo=str(out / "demos" / "library.h5")),
              "knn": PolicySpec("knn", library=str(library_path), encoders=encoders_dir),
@@ -206,10 +213,11 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quic
     evaluations, shifts = {}, {}
     for name, spec in specs.items():
         evaluations[name] = Evaluate(scenario, spec, n=size.rollouts, seed=seed,
-                                     processes=processes, csv_path=out / f"rollouts_{name}.csv")
+                                     processes=processes, csv_path=out / f"rollouts_{name}.csv",
+                                     backend=backend)
         shifts[name] = EvaluateShifts(
             spec, n=size.shift_rollouts, seed=seed, scenario_file=scenario_file,
-            processes=processes,
+            processes=processes, backend=backend,
             csv_paths={d: out / f"rollouts_{name}_shift{d}.csv" for d in SHIFT_SCENARIOS})
         stage(f"rollouts_{name}")
     picture = _picture(scenario, specs["residual"], seed, out)

@@ -16,6 +16,7 @@ from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.world import SHIFT_SCENARIOS
 
 if TYPE_CHECKING:
+    from mimictouch_drake.backends.backend import Backend
     from mimictouch_drake.learning.encoders import Encoders
 
 
@@ -23,17 +24,19 @@ def EvaluateShifts(spec: PolicySpec, *, n: int, seed: int,
                    directions: Sequence[str] = tuple(SHIFT_SCENARIOS),
                    scenario_file: Path | str = INSERTION_SCENARIOS, processes: int | None = None,
                    progress: bool = False,
-                   csv_paths: Mapping[str, Path | str] | None = None) -> dict[str, Evaluation]:
+                   csv_paths: Mapping[str, Path | str] | None = None,
+                   backend: Backend | None = None) -> dict[str, Evaluation]:
     """{direction: Evaluation} of `spec` with rollout seeds seed .. seed + n - 1 in each of
-    `directions` (keys of SHIFT_SCENARIOS); with `csv_paths` ({direction: file}), each
-    direction's outcomes are written there and an interrupted run resumes (`Evaluate`)."""
+    `directions` (keys of SHIFT_SCENARIOS), on `backend` (default: worker processes here); with
+    `csv_paths` ({direction: file}), each direction's outcomes are written there and an
+    interrupted run resumes (`Evaluate`)."""
     unknown = [d for d in directions if d not in SHIFT_SCENARIOS]
     if unknown:
         raise ValueError(f"directions: {unknown} not among {list(SHIFT_SCENARIOS)}")
     csv_paths = csv_paths or {}
     return {d: Evaluate(LoadScenario(filename=scenario_file, scenario_name=SHIFT_SCENARIOS[d]),
                         spec, n=n, seed=seed, processes=processes, progress=progress,
-                        csv_path=csv_paths.get(d))
+                        csv_path=csv_paths.get(d), backend=backend)
             for d in directions}
 
 

@@ -117,7 +117,7 @@ class ResidualEnv(gymnasium.Env):
 
     def reset(self, *, seed: int | None = None,
               options: dict | None = None) -> tuple[np.ndarray, dict]:
-        from mimictouch_drake.eval.rollouts import RolloutScenario
+        from mimictouch_drake.scenario import RolloutScenario
         from mimictouch_drake.world import ComputeStartState
 
         super().reset(seed=seed)
