@@ -12,8 +12,8 @@ from pydrake.systems.analysis import Simulator
 
 from mimictouch_drake.actions import DeltaPoseBetween
 from mimictouch_drake.data.dataset import Trajectory, write_dataset
-from mimictouch_drake.eval.rollouts import (Evaluate, FailureReason, ReadOutcomesCsv,
-                                            RolloutScenario)
+from mimictouch_drake.eval.rollouts import (Evaluate, EvaluateSettings, FailureReason,
+                                            ReadOutcomesCsv, RolloutScenario)
 from mimictouch_drake.eval.shifts import EvaluateShifts
 from mimictouch_drake.policies.factory import PolicySpec
 from mimictouch_drake.policies.open_loop import OpenLoopPolicy
@@ -111,6 +111,37 @@ def test_evaluate_refuses_bad_input(tmp_path, scenario_file):
     with pytest.raises(ValueError, match=r"directions: \['\+z'\] not among"):
         EvaluateShifts(PolicySpec("openloop", demo=str(demo)), n=1, seed=0,
                        directions=("+x", "+z"), scenario_file=scenario_file)
+
+
+@pytest.mark.slow
+def test_settings_side_by_side_are_their_own_evaluations_and_each_resumes(tmp_path,
+                                                                           scenario_file):
+    """One pool for two settings (the pipeline's Default and Shift columns): each setting's
+    outcomes are those of its own serial evaluation, and its CSV resumes on its own."""
+    short = "{controller: {max_actions: 15}}"
+    nominal, shifted = (LoadScenario(filename=scenario_file, scenario_name=name,
+                                     scenario_text=short) for name in ("Default", "Shift"))
+    demo = write_dataset(tmp_path / "demo.h5", [_trajectory(_descent())])
+    spec = PolicySpec("openloop", demo=str(demo))
+    both = EvaluateSettings({"nominal": nominal, "shift": shifted}, spec,
+                            n={"nominal": 2, "shift": 1}, seed=3, processes=2,
+                            csv_paths={"shift": tmp_path / "shift.csv"}, progress=False)
+    assert both["nominal"].outcomes == Evaluate(nominal, spec, n=2, seed=3, processes=1,
+                                                progress=False).outcomes
+    assert both["shift"].outcomes == Evaluate(shifted, spec, n=1, seed=3, processes=1,
+                                              progress=False).outcomes
+    # the same start, the hole 8 mm away: a mixed-up setting would show here
+    assert abs(both["nominal"].outcomes[0].lateral_offset_m
+               - both["shift"].outcomes[0].lateral_offset_m) > 0.003
+    assert ReadOutcomesCsv(tmp_path / "shift.csv") == both["shift"].outcomes
+    more = EvaluateSettings({"shift": shifted}, spec, n=2, seed=3, processes=1,
+                            csv_paths={"shift": tmp_path / "shift.csv"}, progress=False)["shift"]
+    assert more.outcomes[0] == both["shift"].outcomes[0] and [o.seed for o in more.outcomes] == [3, 4]
+    with pytest.raises(ValueError, match="shift.csv holds the rollouts of another run"):
+        EvaluateSettings({"shift": nominal}, spec, n=1, seed=3,
+                         csv_paths={"shift": tmp_path / "shift.csv"})
+    with pytest.raises(ValueError, match=r"n: expected a count for each of \['nominal', 'shift'\]"):
+        EvaluateSettings({"nominal": nominal, "shift": shifted}, spec, n={"shift": 1}, seed=3)
 
 
 @pytest.mark.slow

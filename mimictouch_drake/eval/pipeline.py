@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 
 from mimictouch_drake import INSERTION_SCENARIOS
 from mimictouch_drake.files import WriteAtomically
-from mimictouch_drake.scenario import Scenario
+from mimictouch_drake.scenario import LoadScenario, Scenario
 from mimictouch_drake.world import SHIFT_SCENARIOS
 
 if TYPE_CHECKING:
@@ -177,10 +177,9 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quic
 
     from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.eval.offline import offline_mse
-    from mimictouch_drake.eval.rollouts import Evaluate
-    from mimictouch_drake.eval.shifts import EvaluateShifts
-    from mimictouch_drake.statistics import FisherExactP
+    from mimictouch_drake.eval.rollouts import EvaluateSettings
     from mimictouch_drake.policies.factory import PolicySpec
+    from mimictouch_drake.statistics import FisherExactP
 
     size = QUICK if quick else FULL
     out = Path(out)
@@ -210,15 +209,18 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quic
              "knn": PolicySpec("knn", library=str(library_path), encoders=encoders_dir),
              "residual": PolicySpec("residual", residual=str(out / "rl"),
                                     library=str(library_path), encoders=encoders_dir)}
+    settings = {"": scenario, **{d: LoadScenario(filename=scenario_file,
+                                                 scenario_name=SHIFT_SCENARIOS[d])
+                                 for d in SHIFT_SCENARIOS}}
+    counts = {name: size.rollouts if name == "" else size.shift_rollouts for name in settings}
     evaluations, shifts = {}, {}
     for name, spec in specs.items():
-        evaluations[name] = Evaluate(scenario, spec, n=size.rollouts, seed=seed,
-                                     processes=processes, csv_path=out / f"rollouts_{name}.csv",
-                                     backend=backend)
-        shifts[name] = EvaluateShifts(
-            spec, n=size.shift_rollouts, seed=seed, scenario_file=scenario_file,
-            processes=processes, backend=backend,
-            csv_paths={d: out / f"rollouts_{name}_shift{d}.csv" for d in SHIFT_SCENARIOS})
+        by_setting = EvaluateSettings(
+            settings, spec, n=counts, seed=seed, processes=processes, backend=backend,
+            csv_paths={d: out / (f"rollouts_{name}_shift{d}.csv" if d else f"rollouts_{name}.csv")
+                       for d in settings})
+        evaluations[name] = by_setting.pop("")
+        shifts[name] = by_setting
         stage(f"rollouts_{name}")
     picture = _picture(scenario, specs["residual"], seed, out)
     serials = _serials(evaluations["knn"], out)

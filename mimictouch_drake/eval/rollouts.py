@@ -19,6 +19,7 @@ import io
 import json
 import time
 import typing
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -26,10 +27,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
-from mimictouch_drake.statistics import WilsonInterval
 from mimictouch_drake.files import WriteAtomically
 from mimictouch_drake.policies.factory import MakePolicy, MakeResidual, PolicySpec
 from mimictouch_drake.scenario import RolloutScenario, Scenario
+from mimictouch_drake.statistics import WilsonInterval
 from mimictouch_drake.world import FIXTURES
 
 if TYPE_CHECKING:
@@ -145,14 +146,16 @@ def _WithFiles(spec: PolicySpec, files: dict[str, str]) -> PolicySpec:
     return replace(spec, **changes)
 
 
-def _rollout_worker(payload: tuple[str, PolicySpec], files: dict[str, str]):
-    scenario_yaml, spec = payload
-    return yaml_load_typed(schema=Scenario, data=scenario_yaml), _WithFiles(spec, files)
+def _rollout_worker(payload: tuple[dict[str, str], PolicySpec], files: dict[str, str]):
+    scenario_yamls, spec = payload
+    return ({name: yaml_load_typed(schema=Scenario, data=text)
+             for name, text in scenario_yamls.items()}, _WithFiles(spec, files))
 
 
-def _rollout(state, seed: int) -> RolloutOutcome:
-    scenario, spec = state
-    return RunRollout(scenario, spec, seed)
+def _rollout(state, job: tuple[str, int]) -> tuple[str, RolloutOutcome]:
+    scenarios, spec = state
+    name, seed = job
+    return name, RunRollout(scenarios[name], spec, seed)
 
 
 @dataclass
@@ -285,53 +288,83 @@ def Evaluate(scenario: Scenario, spec: PolicySpec, *, n: int, seed: int,
     a `.run.json` beside it naming the run, so an interrupted evaluation loses nothing: run it
     again with the same scenario and policy and only the missing seeds are run. A CSV that
     belongs to another run, or to none, is an error, never overwritten."""
-    from tqdm import tqdm
-
-    from mimictouch_drake.backends.local import LocalBackend
-
-    spec.validate()
-    if n <= 0:
-        raise ValueError(f"n: the number of rollouts must be > 0, got {n}")
-    if seed < 0:
-        raise ValueError(f"seed: must be >= 0, got {seed}")
-    if processes is not None and processes < 1:
-        raise ValueError(f"processes: must be >= 1, got {processes}")
-    scenario.validate()
-    backend = backend if backend is not None else LocalBackend()
-    seeds = range(seed, seed + n)
-    done: dict[int, RolloutOutcome] = {}
-    if csv_path is not None:
-        csv_path = Path(csv_path)
-        identity = _RunIdentity(scenario, spec)
-        done = _ResumeFrom(csv_path, identity, seeds)
-        WriteAtomically(_Journal(csv_path), json.dumps(identity, indent=1).encode())
-    todo = [s for s in seeds if s not in done]
-    start = time.perf_counter()
-    retried = []
-    if todo:
-        workers = min(len(todo), processes or backend.default_workers())
-        bar = tqdm(total=n, initial=n - len(todo), desc=f"rollouts {spec.kind}", unit="rollout",
-                   disable=not progress)
-        try:
-            with backend.pool(_rollout_worker, (yaml_dump_typed(scenario), spec),
-                              files=_PolicyFiles(spec), workers=workers,
-                              describe=lambda s: f"rollout seed {s}") as pool:
-                for _, outcome in pool.results(_rollout, todo):
-                    done[outcome.seed] = outcome
-                    if csv_path is not None:
-                        WriteAtomically(csv_path, OutcomesCsv(
-                            sorted(done.values(), key=lambda o: o.seed)).encode())
-                    bar.update(1)
-                retried = sorted({todo[r.index] for r in pool.retries})
-        finally:
-            bar.close()
-    outcomes = [done[s] for s in seeds]
-    evaluation = Evaluation(outcomes, time.perf_counter() - start, retried=retried)
+    evaluation = EvaluateSettings({"": scenario}, spec, n=n, seed=seed, processes=processes,
+                                  csv_paths={"": csv_path} if csv_path is not None else None,
+                                  progress=progress, backend=backend)[""]
     if replays_dir is not None:
         for label, wanted in (("success", True), ("failure", False)):
-            chosen = next((o for o in outcomes if o.success == wanted), None)
+            chosen = next((o for o in evaluation.outcomes if o.success == wanted), None)
             if chosen is not None:
                 path = Path(replays_dir) / f"{label}_seed{chosen.seed}.html"
                 _write_replay(scenario, spec, chosen.seed, path)
                 evaluation.replays[label] = str(path)
     return evaluation
+
+
+def EvaluateSettings(scenarios: Mapping[str, Scenario], spec: PolicySpec, *,
+                     n: int | Mapping[str, int], seed: int, processes: int | None = None,
+                     csv_paths: Mapping[str, str | Path] | None = None, progress: bool = True,
+                     backend: Backend | None = None) -> dict[str, Evaluation]:
+    """{name: Evaluation}: `Evaluate` of one policy in several settings ({name: scenario}, n
+    rollouts each or n[name]) with one pool of workers for all of them, so the settings' rollouts
+    run side by side (and a worker loads the policy's files once). Each setting with a file in
+    `csv_paths` has its outcomes written there and resumes from it, as `Evaluate` does."""
+    from tqdm import tqdm
+
+    from mimictouch_drake.backends.local import LocalBackend
+
+    spec.validate()
+    counts = {name: n for name in scenarios} if isinstance(n, int) else dict(n)
+    if set(counts) != set(scenarios):
+        raise ValueError(f"n: expected a count for each of {sorted(scenarios)}, got "
+                         f"{sorted(counts)}")
+    for name, count in counts.items():
+        if count <= 0:
+            raise ValueError(f"n: the number of rollouts must be > 0, got {count}"
+                             + (f" for {name}" if name else ""))
+    if seed < 0:
+        raise ValueError(f"seed: must be >= 0, got {seed}")
+    if processes is not None and processes < 1:
+        raise ValueError(f"processes: must be >= 1, got {processes}")
+    for scenario in scenarios.values():
+        scenario.validate()
+    backend = backend if backend is not None else LocalBackend()
+    csv_paths = {name: Path(path) for name, path in (csv_paths or {}).items()}
+    unknown = sorted(set(csv_paths) - set(scenarios))
+    if unknown:
+        raise ValueError(f"csv_paths: {unknown} are not among the settings {sorted(scenarios)}")
+    seeds = {name: range(seed, seed + counts[name]) for name in scenarios}
+    done: dict[str, dict[int, RolloutOutcome]] = {name: {} for name in scenarios}
+    for name, path in csv_paths.items():
+        identity = _RunIdentity(scenarios[name], spec)
+        done[name] = _ResumeFrom(path, identity, seeds[name])
+        WriteAtomically(_Journal(path), json.dumps(identity, indent=1).encode())
+    todo = [(name, s) for name in scenarios for s in seeds[name] if s not in done[name]]
+    start = time.perf_counter()
+    retried: dict[str, list[int]] = {name: [] for name in scenarios}
+    if todo:
+        total = sum(counts.values())
+        workers = min(len(todo), processes or backend.default_workers())
+        bar = tqdm(total=total, initial=total - len(todo), desc=f"rollouts {spec.kind}",
+                   unit="rollout", disable=not progress)
+        try:
+            with backend.pool(_rollout_worker,
+                              ({name: yaml_dump_typed(s) for name, s in scenarios.items()}, spec),
+                              files=_PolicyFiles(spec), workers=workers,
+                              describe=lambda job: f"rollout seed {job[1]}"
+                              + (f" of {job[0]}" if job[0] else "")) as pool:
+                for _, (name, outcome) in pool.results(_rollout, todo):
+                    done[name][outcome.seed] = outcome
+                    if name in csv_paths:
+                        WriteAtomically(csv_paths[name], OutcomesCsv(
+                            sorted(done[name].values(), key=lambda o: o.seed)).encode())
+                    bar.update(1)
+                for r in pool.retries:
+                    name, s = todo[r.index]
+                    retried[name].append(s)
+        finally:
+            bar.close()
+    wall = time.perf_counter() - start
+    return {name: Evaluation([done[name][s] for s in seeds[name]], wall,
+                             retried=sorted(set(retried[name])))
+            for name in scenarios}

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from mimictouch_drake import INSERTION_SCENARIOS
-from mimictouch_drake.eval.rollouts import Evaluate, Evaluation
+from mimictouch_drake.eval.rollouts import EvaluateSettings, Evaluation
 from mimictouch_drake.policies.factory import PolicySpec
 from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.world import SHIFT_SCENARIOS
@@ -27,17 +27,16 @@ def EvaluateShifts(spec: PolicySpec, *, n: int, seed: int,
                    csv_paths: Mapping[str, Path | str] | None = None,
                    backend: Backend | None = None) -> dict[str, Evaluation]:
     """{direction: Evaluation} of `spec` with rollout seeds seed .. seed + n - 1 in each of
-    `directions` (keys of SHIFT_SCENARIOS), on `backend` (default: worker processes here); with
-    `csv_paths` ({direction: file}), each direction's outcomes are written there and an
-    interrupted run resumes (`Evaluate`)."""
+    `directions` (keys of SHIFT_SCENARIOS), all in one pool of workers on `backend` (default:
+    worker processes here); with `csv_paths` ({direction: file}), each direction's outcomes are
+    written there and an interrupted run resumes (`EvaluateSettings`)."""
     unknown = [d for d in directions if d not in SHIFT_SCENARIOS]
     if unknown:
         raise ValueError(f"directions: {unknown} not among {list(SHIFT_SCENARIOS)}")
-    csv_paths = csv_paths or {}
-    return {d: Evaluate(LoadScenario(filename=scenario_file, scenario_name=SHIFT_SCENARIOS[d]),
-                        spec, n=n, seed=seed, processes=processes, progress=progress,
-                        csv_path=csv_paths.get(d), backend=backend)
-            for d in directions}
+    return EvaluateSettings(
+        {d: LoadScenario(filename=scenario_file, scenario_name=SHIFT_SCENARIOS[d])
+         for d in directions}, spec, n=n, seed=seed, processes=processes, csv_paths=csv_paths,
+        progress=progress, backend=backend)
 
 
 def HumanDemoLibrary(folder: Path | str, demos: int, *,
