@@ -283,3 +283,32 @@ def test_sigterm_ends_an_evaluation_with_its_worker_processes(tmp_path):
     time.sleep(0.5)
     left = [pid for pid in workers if _live(pid)]
     assert not left, f"worker processes {left} outlived the evaluation"
+
+
+def test_a_run_is_the_files_its_policy_reads_not_what_lies_beside_them(tmp_path, scenario_file):
+    """Retrained encoders or a rebuilt library make another run; the encoders' config.json,
+    rewritten by every (resumed) training call, does not (the pipeline's second run)."""
+    import os
+
+    from mimictouch_drake.eval.rollouts import _RunIdentity
+    from mimictouch_drake.learning.encoders import ENCODERS_FILE
+
+    scenario = LoadScenario(filename=scenario_file, scenario_name="Default")
+    encoders, library = tmp_path / "encoders", tmp_path / "library.npz"
+    encoders.mkdir()
+    for path in (encoders / ENCODERS_FILE, encoders / "config.json", library):
+        path.write_bytes(b"0")
+    spec = PolicySpec("knn", library=str(library), encoders=str(encoders))
+    first = _RunIdentity(scenario, spec)
+
+    def touch(path):
+        path.write_bytes(b"0")
+        os.utime(path, ns=(path.stat().st_atime_ns, path.stat().st_mtime_ns + 10**9))
+
+    touch(encoders / "config.json")
+    assert _RunIdentity(scenario, spec) == first
+    touch(encoders / ENCODERS_FILE)
+    assert _RunIdentity(scenario, spec) != first
+    second = _RunIdentity(scenario, spec)
+    touch(library)
+    assert _RunIdentity(scenario, spec) != second

@@ -221,19 +221,18 @@ def ReadOutcomesCsv(path: str | Path) -> list[RolloutOutcome]:
 
 
 def _Fingerprint(path: Path) -> list:
-    """[size, mtime] of a file; of a directory, those of the files in it, by name."""
-    if path.is_file():
-        stat = path.stat()
-        return [stat.st_size, stat.st_mtime_ns]
-    return [[p.name, *_Fingerprint(p)] for p in sorted(path.iterdir()) if p.is_file()]
+    """[size, mtime] of a file."""
+    stat = path.stat()
+    return [stat.st_size, stat.st_mtime_ns]
 
 
 def _RunIdentity(scenario: Scenario, spec: PolicySpec) -> dict:
     """What must match for a run's finished rollouts to be reused: the scenario, the policy, and
-    the files the policy reads (a rebuilt library or retrained encoders make another run)."""
+    the files the policy reads (a rebuilt library or retrained encoders make another run; a
+    rewritten file beside them that the policy does not read, such as the encoders' config.json,
+    does not)."""
     policy = asdict(spec)
-    files = {v: _Fingerprint(Path(v)) for v in policy.values()
-             if isinstance(v, str) and Path(v).exists()}
+    files = {v: _Fingerprint(Path(v)) for v in _PolicyFiles(spec).values() if Path(v).exists()}
     return {"format": RUN_FORMAT, "scenario": yaml_dump_typed(scenario), "policy": policy,
             "files": files}
 
