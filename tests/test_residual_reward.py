@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mimictouch_drake.policies.residual.reward import (AxisAngle, Blocked, BlockingPenalty,
-                                                       DistanceReward, GaussianKL,
+                                                       DistanceReward, GaussianKL, LostGraspCharge,
                                                        NeighbourGaussian, OrientationReward, Reward,
                                                        RewardConfig, SlipPenalty)
 
@@ -78,6 +78,23 @@ def test_reward_is_exactly_one_on_success_and_the_weighted_sum_otherwise():
     assert Reward(success=False, kl=0.0, d=1.0, o=1.0, c=0.0, s=0.0,
                   config=costly) == pytest.approx(0.0, abs=1e-15)
     assert Reward(success=True, kl=0.0, d=1.0, o=1.0, c=0.0, s=0.0, config=costly) == 1.0
+
+
+def test_losing_the_peg_costs_the_offset_of_every_step_not_taken():
+    costly = RewardConfig(step_offset=-0.5)
+    assert LostGraspCharge(60, costly) == pytest.approx(-30.0, abs=1e-15)
+    assert LostGraspCharge(0, costly) == 0.0 and LostGraspCharge(-3, costly) == 0.0
+    assert LostGraspCharge(60, RewardConfig()) == 0.0  # the paper's formula: no charge
+    # With every step paying -0.25 (offset -0.5, the shaped terms 0.25), dropping the peg at step
+    # 40 of 100 no longer beats trying to the end, and succeeding at step 60 beats both.
+    step = -0.25
+    dropped = 40 * step + LostGraspCharge(60, costly)
+    tried = 100 * step
+    succeeded = 59 * step + Reward(success=True, kl=0.0, d=1.0, o=1.0, c=0.0, s=0.0,
+                                   config=costly)
+    assert dropped < tried < succeeded
+    # without the charge, dropping would have been the best of the three failures' ways out
+    assert 40 * step > tried
 
 
 def test_reward_config_names_the_bad_field():

@@ -34,7 +34,7 @@ from mimictouch_drake.panda import HAND_BODY, X_EP
 from mimictouch_drake.policies.residual.actor import RESIDUAL_LIMITS, ScaleResidual
 from mimictouch_drake.policies.residual.observation import ObservationNormalizer
 from mimictouch_drake.policies.residual.reward import (AxisAngle, Blocked, BlockingPenalty,
-                                                       DistanceReward, GaussianKL,
+                                                       DistanceReward, GaussianKL, LostGraspCharge,
                                                        NeighbourGaussian, OrientationReward, Reward,
                                                        RewardConfig, SlipPenalty)
 from mimictouch_drake.policies.residual.system import (COMMAND_PORT, MakeResidualWithEncoders,
@@ -186,11 +186,14 @@ class ResidualEnv(gymnasium.Env):
         s = SlipPenalty(y_T_new, stored["y_T"], scale=self.normalizer.tactile_scale,
                         threshold=rc.slip_threshold, penalty=rc.slip_penalty)
         reward = Reward(success=outcome.success, kl=kl, d=d, o=o, c=c, s=s, config=rc)
-        terminated = bool(outcome.success or not outcome.in_grasp)
+        lost_grasp = bool(not outcome.success and not outcome.in_grasp)
+        if lost_grasp:
+            reward += LostGraspCharge(self.scenario.controller.max_actions - self._steps, rc)
+        terminated = bool(outcome.success or lost_grasp)
         truncated = bool(not terminated and self._steps >= self.scenario.controller.max_actions)
         self._policy_std = None
         info = {"success": outcome.success, "in_grasp": outcome.in_grasp,
                 "peg_depth_m": outcome.peg_depth_m, "lateral_offset_m": outcome.lateral_offset_m,
                 "actions": outcome.actions, "a_o": a_o, "a_r": a_r, "kl": kl, "d": d, "o": o,
-                "c": c, "s": s, "blocked": bool(blocked)}
+                "c": c, "s": s, "blocked": bool(blocked), "lost_grasp": lost_grasp}
         return self._observation(), reward, terminated, truncated, info

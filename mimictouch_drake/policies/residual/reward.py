@@ -151,6 +151,16 @@ def GaussianKL(mean_p: ArrayLike, var_p: ArrayLike, mean_q: ArrayLike,
     return float(0.5 * np.sum(np.log(vq / vp) + (vp + (mp - mq) ** 2) / vq - 1.0))
 
 
+def LostGraspCharge(steps_left: int, config: RewardConfig) -> float:
+    """Added to the reward of the step at which the peg left the grasp (which ends the episode):
+    the step offset of every step the episode did not take, so that losing the peg costs at
+    least what trying to the end would (0 with the paper's offset 0). Without it, a negative
+    offset makes dropping the peg early the cheapest way out: measured, a residual on Default
+    that had reached 11/25 learned to drop the peg within 30-50 steps and fell to 0/25
+    (docs/residual.md)."""
+    return float(config.step_offset) * max(0, int(steps_left))
+
+
 def Reward(*, success: bool, kl: float, d: float, o: float, c: float, s: float,
            config: RewardConfig) -> float:
     """R: success_reward on success, else -alpha KL + beta d + gamma o - c - s + step_offset."""
