@@ -1,10 +1,10 @@
 """Evaluation: closed-loop rollouts, offline metrics, ablations, the pipeline and its report.
 
-  rollouts.py      Evaluate: N seeded rollouts in worker processes, Wilson intervals, CSV, replays
+  rollouts.py      Evaluate / EvaluateSettings: seeded rollouts on a backend, CSV, resume, replays
   offline.py       the paper's MSE of the kNN policy on noisy test sets
   ablation.py      the modality ablation: none / T / A / T+A
   shifts.py        the paper's Shift protocol in four directions, and the library it uses
   encoder_eval.py  nearest-neighbour retrieval of the contact phase from embeddings
   serial_plot.py   the paper's action-serial-number plot
-  pipeline.py      demos -> encoders -> library -> closed loop, with report.md
+  pipeline.py      demos -> encoders -> library -> residual SAC -> closed loop, with report.md
 """
