@@ -14,12 +14,12 @@ from pydrake.systems.primitives import ConstantVectorSource
 from mimictouch_drake.controller import MakeController
 from mimictouch_drake.data.raw_streams import RawStreams
 from mimictouch_drake.panda import FINGER_BODIES, X_EP, X_HE
-from mimictouch_drake.scenario import Scenario
-from mimictouch_drake.station import MakeStation
+from mimictouch_drake.scenario import RolloutScenario, Scenario
+from mimictouch_drake.station import MakeStation, SetDefaultStart
 from mimictouch_drake.success import EvaluateInsertion, InsertionOutcome
 from mimictouch_drake.systems.contact_force_on_body import ContactForceOnBody
 from mimictouch_drake.systems.sensor_logger import SensorLogger
-from mimictouch_drake.world import FIXTURES, FixturePose
+from mimictouch_drake.world import FIXTURES, ComputeStartState, FixturePose
 
 
 def ConnectStationAndController(builder: DiagramBuilder, station: Diagram, controller: Diagram,
@@ -107,7 +107,9 @@ class EpisodeResult:
 
 
 class InsertionEpisode:
-    """One episode: builds the diagram and a simulator, steps at the policy rate, judges success."""
+    """One episode: builds the diagram and a simulator, steps at the policy rate, judges success.
+    `Reset(seed)` makes it a new episode on the same diagram (a rollout worker's next seed, the
+    residual environment's next episode)."""
 
     def __init__(self, scenario: Scenario, *, policy: System | None = None,
                  meshcat: Meshcat | None = None,
@@ -134,6 +136,21 @@ class InsertionEpisode:
     def _SimulatedStation(self) -> Diagram:
         """The simulated station inside the diagram, whose plant judges the episode."""
         return self.diagram.GetSubsystemByName("station")
+
+    def Reset(self, seed: int) -> None:
+        """Puts the episode back where a new one of `RolloutScenario(scenario, seed)` starts, on
+        the same diagram and simulator: the plant's default start is the arm, the hand and the
+        peg at the start drawn with `seed` (nothing else in the diagram depends on the start),
+        the context is set to its defaults at time 0, and the sensor log (if any) is emptied.
+        `run` initializes the simulator from there."""
+        self.scenario = RolloutScenario(self.scenario, seed)
+        SetDefaultStart(self.plant, ComputeStartState(self.scenario.start, self.scenario.robot))
+        context = self.simulator.get_mutable_context()
+        self.diagram.SetDefaultContext(context)
+        context.SetTime(0.0)
+        if self.diagram.HasSubsystemNamed("sensor_logger"):
+            logger = self.diagram.GetSubsystemByName("sensor_logger")
+            logger.Clear(logger.GetMyContextFromRoot(context))
 
     @property
     def context(self) -> Context:

@@ -45,7 +45,8 @@ from mimictouch_drake.sensors.tactile.sensor import TactileSensor
 from mimictouch_drake.systems.end_effector_pose import EndEffectorPose
 from mimictouch_drake.systems.gripper_driver import GripperDriver
 from mimictouch_drake.systems.payload_gravity_compensation import PayloadGravityCompensation
-from mimictouch_drake.world import FIXTURES, PEG_SDF, X_W_TABLE, ComputeStartState, FixturePose
+from mimictouch_drake.world import (FIXTURES, PEG_SDF, X_W_TABLE, ComputeStartState, FixturePose,
+                                    StartState)
 
 # Where Meshcat's camera looks from, relative to the point between the hole and the start pose:
 # in front of the robot and to its right, a little above the hand, so that the hand, the peg and
@@ -95,6 +96,15 @@ def _AddSensors(builder, plant, fixture, scenario: Scenario):
     builder.ExportOutput(tactile.GetOutputPort("tactile_image"), "tactile.image")
     builder.ExportOutput(microphone.GetOutputPort("audio_window"), "audio.window")
     builder.ExportOutput(microphone.GetOutputPort("audio_chunk"), "audio.chunk")
+
+
+def SetDefaultStart(plant: MultibodyPlant, start: StartState) -> None:
+    """Makes `start` the plant's default configuration: the arm's joints, the fingers and the
+    grasped peg (what a new context, or `SetDefaultContext`, starts from)."""
+    plant.SetDefaultPositions(plant.GetJointByName(ARM_JOINTS[0]).model_instance(), start.q_arm)
+    plant.SetDefaultPositions(plant.GetBodyByName(HAND_BODY).model_instance(),
+                              [start.finger_q, start.finger_q])
+    plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("peg"), start.X_WE @ X_EP)
 
 
 def MakeStation(scenario: Scenario, *, meshcat: Meshcat | None = None, sensors: bool = True,
@@ -151,9 +161,7 @@ def MakeStation(scenario: Scenario, *, meshcat: Meshcat | None = None, sensors: 
     plant.Finalize()
     _exclude_robot_self_collisions(plant, scene_graph, [arm, hand])
 
-    plant.SetDefaultPositions(arm, start.q_arm)
-    plant.SetDefaultPositions(hand, [start.finger_q, start.finger_q])
-    plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("peg", peg), start.X_WE @ X_EP)
+    SetDefaultStart(plant, start)
 
     # The arm's position driver: the command, interpolated into a desired state (positions and
     # their rates), drives the plant's PD-controlled actuators (joint impedance, integrated

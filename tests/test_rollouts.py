@@ -196,22 +196,23 @@ def test_an_interrupted_evaluation_keeps_its_rollouts_and_a_rerun_runs_only_the_
     scenario = LoadScenario(filename=scenario_file, scenario_name="Default",
                             scenario_text="{controller: {max_actions: 3}}")
     spec, out = PolicySpec("scripted"), tmp_path / "outcomes.csv"
-    real, ran = rollouts.RunRollout, []
+    real, ran = rollouts.RolloutRunner.Run, []
 
-    def interrupted_at_seed_2(scenario, spec, seed, **options):
+    def interrupted_at_seed_2(runner, seed):
         if seed == 2:
             raise KeyboardInterrupt
         ran.append(seed)
-        return real(scenario, spec, seed, **options)
+        return real(runner, seed)
 
-    monkeypatch.setattr(rollouts, "RunRollout", interrupted_at_seed_2)
+    monkeypatch.setattr(rollouts.RolloutRunner, "Run", interrupted_at_seed_2)
     with pytest.raises(KeyboardInterrupt):
         Evaluate(scenario, spec, n=4, seed=0, processes=1, csv_path=out, progress=False)
     kept = ReadOutcomesCsv(out)
     assert [o.seed for o in kept] == [0, 1] and ran == [0, 1]
 
     ran.clear()
-    monkeypatch.setattr(rollouts, "RunRollout", lambda *a, **k: ran.append(a[2]) or real(*a, **k))
+    monkeypatch.setattr(rollouts.RolloutRunner, "Run",
+                        lambda runner, seed: ran.append(seed) or real(runner, seed))
     evaluation = Evaluate(scenario, spec, n=4, seed=0, processes=1, csv_path=out, progress=False)
     assert ran == [2, 3]  # only the missing seeds
     assert [o.seed for o in evaluation.outcomes] == [0, 1, 2, 3]

@@ -4,7 +4,8 @@ Rollout i starts from the scenario's start pose randomized with seed K + i (the 
 randomization of the robot's starting state), so the same K gives the same evaluation, and two
 policies evaluated with the same K meet the same starts. Rollouts run on an execution backend
 (`backends/`: worker processes here, or Ray actors on a cluster; each worker loads the policy's
-files once, on a cluster from copies sent as bytes); their outcomes are those of a serial run
+files once, on a cluster from copies sent as bytes, and builds its diagram once per setting,
+resetting it to each seed's start: `RolloutRunner`); their outcomes are those of a serial run
 with the same seeds, whichever backend ran them, and a rollout whose worker died is run again.
 
 The result: k/N successes with a 95% Wilson score interval, a CSV of outcomes, and on request
@@ -86,41 +87,64 @@ def WriteRolloutDiagram(scenario: Scenario, spec: PolicySpec, seed: int, path: s
                                              residual=MakeResidual(spec, s)), path)
 
 
+class RolloutRunner:
+    """The rollouts of one policy in one setting on one diagram: the `InsertionEpisode` is built
+    once, and each `Run(seed)` resets it to that seed's start (`InsertionEpisode.Reset`), so a
+    worker builds its diagram once per setting. Outcomes are those of a new build for each seed,
+    in whatever order the seeds run."""
+
+    def __init__(self, scenario: Scenario, spec: PolicySpec, *, meshcat: Meshcat | None = None):
+        from mimictouch_drake.simulation import InsertionEpisode
+
+        self.spec = spec
+        self.episode = InsertionEpisode(scenario, policy=MakePolicy(spec, scenario),
+                                        residual=MakeResidual(spec, scenario), meshcat=meshcat)
+        self._fresh = True  # not yet run: it stands at the start of its scenario's seed
+        controller = self.episode.diagram.GetSubsystemByName("controller")
+        policy = controller.GetSubsystemByName("policy")
+        # After each period these ports hold the choices of the step at its start.
+        self._serials = ((policy.GetOutputPort("neighbor_serials"),
+                          policy.GetMyContextFromRoot(self.episode.context))
+                         if policy.HasOutputPort("neighbor_serials") else None)
+        residual = controller.GetSubsystemByName("residual")
+        self._residual = ((residual.get_output_port(0),
+                           residual.GetMyContextFromRoot(self.episode.context))
+                          if spec.kind == "residual" else None)
+
+    def Run(self, seed: int) -> RolloutOutcome:
+        """One episode from the start drawn with `seed`, judged by `success.EvaluateInsertion`."""
+        episode = self.episode
+        if not (self._fresh and episode.scenario.start.seed == seed):
+            episode.Reset(seed)
+        self._fresh = False
+        serials, residuals = [], []
+
+        def read() -> None:
+            if self._serials is not None:
+                serials.append(int(self._serials[0].Eval(self._serials[1])[0]))
+            if self._residual is not None:
+                residuals.append(np.array(self._residual[0].Eval(self._residual[1])))
+
+        reading = self._serials is not None or self._residual is not None
+        result = episode.run(on_step=read if reading else None)
+        r = np.asarray(residuals).reshape(-1, 6)
+        magnitudes = ((float(np.mean(np.linalg.norm(r[:, :3], axis=1))),
+                       float(np.mean(np.linalg.norm(r[:, 3:], axis=1)))) if len(r) else (0.0, 0.0))
+        o, s = result.outcome, episode.scenario
+        reason = FailureReason(o, hole_radius=FIXTURES[s.fixture.name].hole_radius,
+                               success_depth=s.fixture.success_depth,
+                               max_actions=s.controller.max_actions)
+        return RolloutOutcome(seed=int(seed), success=o.success, peg_depth_m=o.peg_depth_m,
+                              lateral_offset_m=o.lateral_offset_m, in_grasp=o.in_grasp,
+                              actions=o.actions, reason=reason, wall_time_s=result.wall_time_s,
+                              serials=tuple(serials), residual_translation_m=magnitudes[0],
+                              residual_rotation_rad=magnitudes[1])
+
+
 def RunRollout(scenario: Scenario, spec: PolicySpec, seed: int, *,
                meshcat: Meshcat | None = None) -> RolloutOutcome:
-    """One episode from the start drawn with `seed`, judged by `success.EvaluateInsertion`."""
-    from mimictouch_drake.simulation import InsertionEpisode
-
-    s = RolloutScenario(scenario, seed)
-    episode = InsertionEpisode(s, policy=MakePolicy(spec, s), residual=MakeResidual(spec, s),
-                               meshcat=meshcat)
-    controller = episode.diagram.GetSubsystemByName("controller")
-    policy = controller.GetSubsystemByName("policy")
-    serials, residuals, readers = [], [], []
-    if policy.HasOutputPort("neighbor_serials"):
-        port, context = policy.GetOutputPort("neighbor_serials"), policy.GetMyContextFromRoot(
-            episode.context)
-        # After each period the port holds the choice of the step at its start.
-        readers.append(lambda: serials.append(int(port.Eval(context)[0])))
-    if spec.kind == "residual":
-        residual = controller.GetSubsystemByName("residual")
-        r_port, r_context = residual.get_output_port(0), residual.GetMyContextFromRoot(
-            episode.context)
-        readers.append(lambda: residuals.append(np.array(r_port.Eval(r_context))))
-    on_step = (lambda: [read() for read in readers]) if readers else None  # noqa: E731
-    result = episode.run(on_step=on_step)
-    r = np.asarray(residuals).reshape(-1, 6)
-    magnitudes = ((float(np.mean(np.linalg.norm(r[:, :3], axis=1))),
-                   float(np.mean(np.linalg.norm(r[:, 3:], axis=1)))) if len(r) else (0.0, 0.0))
-    o = result.outcome
-    reason = FailureReason(o, hole_radius=FIXTURES[s.fixture.name].hole_radius,
-                           success_depth=s.fixture.success_depth,
-                           max_actions=s.controller.max_actions)
-    return RolloutOutcome(seed=int(seed), success=o.success, peg_depth_m=o.peg_depth_m,
-                          lateral_offset_m=o.lateral_offset_m, in_grasp=o.in_grasp,
-                          actions=o.actions, reason=reason, wall_time_s=result.wall_time_s,
-                          serials=tuple(serials), residual_translation_m=magnitudes[0],
-                          residual_rotation_rad=magnitudes[1])
+    """One episode from the start drawn with `seed`, on a diagram built for it alone."""
+    return RolloutRunner(RolloutScenario(scenario, seed), spec, meshcat=meshcat).Run(seed)
 
 
 # The policy's files a worker needs (by PolicySpec field), and the spec with the worker's copies.
@@ -146,16 +170,33 @@ def _WithFiles(spec: PolicySpec, files: dict[str, str]) -> PolicySpec:
     return replace(spec, **changes)
 
 
-def _rollout_worker(payload: tuple[dict[str, str], PolicySpec], files: dict[str, str]):
+class _RolloutWorker:
+    """A worker's state: the settings, the policy, and one RolloutRunner per setting, built at
+    the setting's first rollout on this worker."""
+
+    def __init__(self, scenarios: dict[str, Scenario], spec: PolicySpec):
+        self.scenarios, self.spec = scenarios, spec
+        self._runners: dict[str, RolloutRunner] = {}
+
+    def Run(self, name: str, seed: int) -> RolloutOutcome:
+        if name not in self._runners:
+            from mimictouch_drake.backends.backend import KeepRandomState
+
+            with KeepRandomState():  # building encoders may seed torch; the caller's RNG stays
+                self._runners[name] = RolloutRunner(self.scenarios[name], self.spec)
+        return self._runners[name].Run(seed)
+
+
+def _rollout_worker(payload: tuple[dict[str, str], PolicySpec],
+                    files: dict[str, str]) -> _RolloutWorker:
     scenario_yamls, spec = payload
-    return ({name: yaml_load_typed(schema=Scenario, data=text)
-             for name, text in scenario_yamls.items()}, _WithFiles(spec, files))
+    return _RolloutWorker({name: yaml_load_typed(schema=Scenario, data=text)
+                           for name, text in scenario_yamls.items()}, _WithFiles(spec, files))
 
 
-def _rollout(state, job: tuple[str, int]) -> tuple[str, RolloutOutcome]:
-    scenarios, spec = state
+def _rollout(state: _RolloutWorker, job: tuple[str, int]) -> tuple[str, RolloutOutcome]:
     name, seed = job
-    return name, RunRollout(scenarios[name], spec, seed)
+    return name, state.Run(name, seed)
 
 
 @dataclass

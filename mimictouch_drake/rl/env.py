@@ -4,7 +4,8 @@ One `step` is one policy period (1/15 s). The diagram (station + controller with
 policy, the kNN policy or the scripted insertion, and a `ResidualPolicy` whose residual is the
 environment's action on `residual.command`) is built once; `reset(seed)` sets the context back to
 its defaults, puts the robot and the peg at the start pose the scenario's randomization draws with
-`seed` (as a rollout with that seed starts) and re-initializes the simulator.
+`seed` (as a rollout with that seed starts: `InsertionEpisode.Reset`) and re-initializes the
+simulator.
 
 Step j: the command u_j in [-1, 1]^6 is held as the residual a_r,j = u_j * limits for one period,
 during which the controller applies, at the next tick, a_o,j + a_r,j; the episode is judged
@@ -30,7 +31,6 @@ from gymnasium import spaces
 from numpy.typing import ArrayLike
 
 from mimictouch_drake.actions import ACTION_SIZE
-from mimictouch_drake.panda import HAND_BODY, X_EP
 from mimictouch_drake.policies.residual.actor import RESIDUAL_LIMITS, ScaleResidual
 from mimictouch_drake.policies.residual.observation import ObservationNormalizer
 from mimictouch_drake.policies.residual.reward import (AxisAngle, Blocked, BlockingPenalty,
@@ -88,8 +88,6 @@ class ResidualEnv(gymnasium.Env):
         X_WF = FixturePose(scenario.fixture)
         self._hole_axis = np.array(X_WF.rotation().matrix()[:, 2])
         self._target = X_WF @ np.array([0.0, 0.0, -scenario.fixture.success_depth])
-        self._arm = self.plant.GetBodyByName("panda_link1").model_instance()
-        self._hand = self.plant.GetBodyByName(HAND_BODY).model_instance()
         self._peg = self.plant.GetBodyByName("peg")
         self._frame_B = self.plant.GetFrameByName("peg_bottom")
         self.observation_space = spaces.Box(-np.inf, np.inf, (normalizer.size,), np.float32)
@@ -117,22 +115,11 @@ class ResidualEnv(gymnasium.Env):
 
     def reset(self, *, seed: int | None = None,
               options: dict | None = None) -> tuple[np.ndarray, dict]:
-        from mimictouch_drake.scenario import RolloutScenario
-        from mimictouch_drake.world import ComputeStartState
-
         super().reset(seed=seed)
         start_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**31 - 1))
         t0 = time.perf_counter()
-        rollout = RolloutScenario(self.scenario, start_seed)
-        start = ComputeStartState(rollout.start, rollout.robot)
-        context = self.simulator.get_mutable_context()
-        self.diagram.SetDefaultContext(context)
-        context.SetTime(0.0)
-        plant_context = self.plant.GetMyMutableContextFromRoot(context)
-        self.plant.SetPositions(plant_context, self._arm, start.q_arm)
-        self.plant.SetPositions(plant_context, self._hand, [start.finger_q, start.finger_q])
-        self.plant.SetFreeBodyPose(plant_context, self._peg, start.X_WE @ X_EP)
-        self._command.FixValue(context, np.zeros(ACTION_SIZE))
+        self.episode.Reset(start_seed)
+        self._command.FixValue(self.simulator.get_mutable_context(), np.zeros(ACTION_SIZE))
         self.simulator.Initialize()
         self.simulator.AdvancePendingEvents()  # the tick at t = 0: the first observation
         self.last_reset_time_s = time.perf_counter() - t0

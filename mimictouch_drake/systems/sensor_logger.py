@@ -22,7 +22,8 @@ class SensorLogger(LeafSystem):
     of the plant's state and is stamped when read.
 
     The log lives in the context (a cache entry that nothing invalidates, as Drake's own
-    VectorLogSink does), so each context has its own and a fresh context starts empty.
+    VectorLogSink does), so each context has its own and a fresh context starts empty;
+    `Clear(context)` empties it (resetting the context's state does not).
     `Streams(context)` returns what was recorded as RawStreams.
 
     .. pydrake_system::
@@ -74,6 +75,10 @@ class SensorLogger(LeafSystem):
         if not log["audio"]:
             log["audio_start_time"] = context.get_time() - self._audio_lag - self._chunk_duration
         log["audio"].append(np.asarray(self._audio.Eval(context), dtype=np.float32).copy())
+
+    def Clear(self, context: Context) -> None:
+        """Empties the log of `context` (a reset context records afresh)."""
+        self._entry(context).update(_EmptyLog())
 
     def Streams(self, context: Context) -> RawStreams:
         log = self._entry(context)
