@@ -9,7 +9,8 @@ import torch
 from pydrake.common.yaml import yaml_dump_typed
 
 from mimictouch_drake.data.dataset import write_dataset
-from mimictouch_drake.eval.rollouts import RunRollout, _PolicyFiles, _rollout, _rollout_worker
+from mimictouch_drake.backends.shipping import SpecFiles
+from mimictouch_drake.eval.rollouts import RunRollout, _rollout, _rollout_worker
 from mimictouch_drake.policies.factory import LoadEncoders, PolicySpec
 from mimictouch_drake.scenario import LoadScenario
 
@@ -17,7 +18,7 @@ ENCODERS = "random-cpu-0"
 def _reused_and_fresh(scenario, spec, seeds):
     """({seed: outcome} of one worker's state running `seeds` in that order (one diagram),
     {seed: outcome} of a new diagram for each seed)."""
-    state = _rollout_worker(({"": yaml_dump_typed(scenario)}, spec), _PolicyFiles(spec))
+    state = _rollout_worker(({"": yaml_dump_typed(scenario)}, spec), SpecFiles(spec))
     reused = {seed: _rollout(state, ("", seed))[1] for seed in seeds}
     fresh = {seed: RunRollout(state.scenarios[""], spec, seed) for seed in sorted(seeds)}
     return reused, fresh

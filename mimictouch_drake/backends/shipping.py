@@ -8,10 +8,41 @@ encoders' `encoders.pt`, a residual's `residual.pt`), never the folders around t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any, TypeVar
 
 from mimictouch_drake.files import WriteAtomically
+
+
+Spec = TypeVar("Spec")
+
+
+def SpecFiles(spec: Any) -> dict[str, str]:
+    """{field: file} of the files a worker's spec names (a `PolicySpec`, an `EnvSpec`): its
+    `library` and `demo` as they are, its `encoders` folder's `encoders.pt` (random encoders
+    name no file), its `residual` (a `train-residual` folder's `residual.pt`)."""
+    files = {name: getattr(spec, name) for name in ("library", "demo")
+             if getattr(spec, name, None)}
+    encoders = getattr(spec, "encoders", None)
+    if encoders and Path(encoders).is_dir():
+        from mimictouch_drake.learning.encoders import ENCODERS_FILE
+
+        files["encoders"] = str(Path(encoders) / ENCODERS_FILE)
+    residual = getattr(spec, "residual", None)
+    if residual:
+        path = Path(residual)
+        files["residual"] = str(path / "residual.pt" if path.is_dir() else path)
+    return files
+
+
+def WithFiles(spec: Spec, files: dict[str, str]) -> Spec:
+    """`spec` naming the worker's copies of `SpecFiles(spec)` instead (the encoders by their
+    folder)."""
+    changes = {k: v for k, v in files.items() if k != "encoders"}
+    if "encoders" in files:
+        changes["encoders"] = str(Path(files["encoders"]).parent)
+    return replace(spec, **changes)
 
 
 @dataclass(frozen=True)

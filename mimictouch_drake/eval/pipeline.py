@@ -21,6 +21,7 @@ interrupted run resumes where it stopped):
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -287,7 +288,7 @@ def PipelineReport(result: PipelineResult) -> str:
     m = n["residual_magnitude"]
     lines += ["", f"kNN + residual against the kNN alone on `{n['scenario']}`: Fisher's exact "
               f"p = {n['residual_vs_knn_p']:.3g} (one-sided). The residual's mean magnitude per "
-              f"step: {1000 * m['translation_m']:.2f} mm, {m['rotation_rad'] * 57.29578:.2f} "
+              f"step: {1000 * m['translation_m']:.2f} mm, {math.degrees(m['rotation_rad']):.2f} "
               "degrees.", "",
               "Wall time per stage (s): " + ", ".join(
                   f"{k} {v:.0f}" for k, v in result.stage_times_s.items())

@@ -21,13 +21,14 @@ import json
 import time
 import typing
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
+from mimictouch_drake.backends.shipping import SpecFiles, WithFiles
 from mimictouch_drake.files import WriteAtomically
 from mimictouch_drake.policies.factory import MakePolicy, MakeResidual, PolicySpec
 from mimictouch_drake.scenario import RolloutScenario, Scenario
@@ -147,29 +148,6 @@ def RunRollout(scenario: Scenario, spec: PolicySpec, seed: int, *,
     return RolloutRunner(RolloutScenario(scenario, seed), spec, meshcat=meshcat).Run(seed)
 
 
-# The policy's files a worker needs (by PolicySpec field), and the spec with the worker's copies.
-def _PolicyFiles(spec: PolicySpec) -> dict[str, str]:
-    files = {}
-    for name in ("library", "demo"):
-        if getattr(spec, name):
-            files[name] = getattr(spec, name)
-    if spec.encoders and Path(spec.encoders).is_dir():
-        from mimictouch_drake.learning.encoders import ENCODERS_FILE
-
-        files["encoders"] = str(Path(spec.encoders) / ENCODERS_FILE)
-    if spec.residual:
-        path = Path(spec.residual)
-        files["residual"] = str(path / "residual.pt" if path.is_dir() else path)
-    return files
-
-
-def _WithFiles(spec: PolicySpec, files: dict[str, str]) -> PolicySpec:
-    changes = {k: v for k, v in files.items() if k != "encoders"}
-    if "encoders" in files:
-        changes["encoders"] = str(Path(files["encoders"]).parent)
-    return replace(spec, **changes)
-
-
 class _RolloutWorker:
     """A worker's state: the settings, the policy, and one RolloutRunner per setting, built at
     the setting's first rollout on this worker."""
@@ -191,7 +169,7 @@ def _rollout_worker(payload: tuple[dict[str, str], PolicySpec],
                     files: dict[str, str]) -> _RolloutWorker:
     scenario_yamls, spec = payload
     return _RolloutWorker({name: yaml_load_typed(schema=Scenario, data=text)
-                           for name, text in scenario_yamls.items()}, _WithFiles(spec, files))
+                           for name, text in scenario_yamls.items()}, WithFiles(spec, files))
 
 
 def _rollout(state: _RolloutWorker, job: tuple[str, int]) -> tuple[str, RolloutOutcome]:
@@ -273,7 +251,7 @@ def _RunIdentity(scenario: Scenario, spec: PolicySpec) -> dict:
     rewritten file beside them that the policy does not read, such as the encoders' config.json,
     does not)."""
     policy = asdict(spec)
-    files = {v: _Fingerprint(Path(v)) for v in _PolicyFiles(spec).values() if Path(v).exists()}
+    files = {v: _Fingerprint(Path(v)) for v in SpecFiles(spec).values() if Path(v).exists()}
     return {"format": RUN_FORMAT, "scenario": yaml_dump_typed(scenario), "policy": policy,
             "files": files}
 
@@ -390,7 +368,7 @@ def EvaluateSettings(scenarios: Mapping[str, Scenario], spec: PolicySpec, *,
         try:
             with backend.pool(_rollout_worker,
                               ({name: yaml_dump_typed(s) for name, s in scenarios.items()}, spec),
-                              files=_PolicyFiles(spec), workers=workers,
+                              files=SpecFiles(spec), workers=workers,
                               describe=lambda job: f"rollout seed {job[1]}"
                               + (f" of {job[0]}" if job[0] else "")) as pool:
                 for _, (name, outcome) in pool.results(_rollout, todo):

@@ -14,8 +14,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterable
-from dataclasses import asdict, dataclass, replace
-from pathlib import Path
+from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -23,6 +22,7 @@ import torch
 from numpy.typing import ArrayLike
 from torch import nn
 
+from mimictouch_drake.backends.shipping import SpecFiles, WithFiles
 from mimictouch_drake.policies.residual.actor import ResidualActor
 
 if TYPE_CHECKING:
@@ -135,21 +135,8 @@ def RunEpisode(env: ResidualEnv, params: dict | None, *, start_seed: int, noise_
             "reset_time_s": info["reset_time_s"], "wall_time_s": time.perf_counter() - start}
 
 
-def _EnvFiles(spec: EnvSpec) -> dict[str, str]:
-    """The files a worker needs to build the environment (by EnvSpec field)."""
-    files = {"library": spec.library} if spec.library else {}
-    if Path(spec.encoders).is_dir():
-        from mimictouch_drake.learning.encoders import ENCODERS_FILE
-
-        files["encoders"] = str(Path(spec.encoders) / ENCODERS_FILE)
-    return files
-
-
 def _env_worker(spec: EnvSpec, files: dict[str, str]) -> ResidualEnv:
-    changes = {"library": files["library"]} if "library" in files else {}
-    if "encoders" in files:
-        changes["encoders"] = str(Path(files["encoders"]).parent)
-    return MakeEnv(replace(spec, **changes))
+    return MakeEnv(WithFiles(spec, files))
 
 
 def _episode(env: ResidualEnv, job: tuple) -> dict:
@@ -175,7 +162,7 @@ class EpisodeWorkers:
 
     def __enter__(self):
         self._pool = self.backend.pool(
-            _env_worker, self.spec, files=_EnvFiles(self.spec), workers=self.processes,
+            _env_worker, self.spec, files=SpecFiles(self.spec), workers=self.processes,
             describe=lambda job: f"episode from start seed {job[1]}")
         self._pool.__enter__()
         return self
