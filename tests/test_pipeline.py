@@ -30,7 +30,8 @@ def test_the_report_states_every_stage_side_by_side_and_links_the_pictures():
                  "offline_mse": 0.0421, "picture": "diagram.svg",
                  "residual_sac": {"episodes": 40, "env_steps": 3100, "wall_time_s": 600.0,
                                   "success_rate": 0.7, "ci_low": 0.4, "ci_high": 0.89,
-                                  "knn_success_rate": 0.3, "curve": "rl/learning_curve.png"},
+                                  "knn_success_rate": 0.3, "selected_episodes": 30,
+                                  "selected_success_rate": 0.8, "curve": "rl/learning_curve.png"},
                  "rollouts": {"openloop": summary(0), "knn": summary(2), "residual": summary(3)},
                  "shifts": {"openloop": {"+x": summary(0, 1), "-y": summary(1, 1)},
                             "knn": {"+x": summary(1, 1), "-y": summary(0, 1)},
@@ -41,7 +42,8 @@ def test_the_report_states_every_stage_side_by_side_and_links_the_pictures():
     text = PipelineReport(result)
     assert "(quick)" in text and "0.0421" in text and "k = 5" in text
     assert ("| residual SAC (`rl/`) | 40 training episodes, 3100 steps in 10.0 min; on its "
-            "held-out seeds 70% (95% interval 40-89%), the kNN alone 30% |") in text
+            "held-out seeds 70% (95% interval 40-89%), the kNN alone 30%; the residual below "
+            "is the actor after 30 episodes, the best on those seeds (80%) |") in text
     assert "| Policy | Default | Shift +x | Shift -y |" in text
     assert "| kNN policy (T+A+pose) | 2/4 (50%, 15-85%) | 1/1 (100%, 15-85%) | 0/1 (0%" in text
     assert "| open-loop replay | 0/4 (0%, 15-85%) |" in text

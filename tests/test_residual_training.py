@@ -175,7 +175,8 @@ def test_train_residual_checkpoints_resumes_as_an_unbroken_run_and_refuses_other
     assert _train(broken, 1) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert set(summary) == {"episodes", "env_steps", "wall_time_s", "success_rate", "ci_low",
-                            "ci_high", "knn_success_rate", "out_dir"}
+                            "ci_high", "knn_success_rate", "selected_episodes",
+                            "selected_success_rate", "out_dir"}
     assert summary["episodes"] == 1 and summary["env_steps"] == 4
     state = torch.load(broken / "checkpoint.pt", weights_only=False)
     assert state["counters"]["iterations"] == 1 and state["n_updates"] == 4
@@ -186,17 +187,29 @@ def test_train_residual_checkpoints_resumes_as_an_unbroken_run_and_refuses_other
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["episodes"] == 2
     assert _train(unbroken, 2) == 0
     capsys.readouterr()
-    a = torch.load(broken / "residual.pt", weights_only=False)["actor"]["state_dict"]
-    b = torch.load(unbroken / "residual.pt", weights_only=False)["actor"]["state_dict"]
+    a = torch.load(broken / "residual_last.pt", weights_only=False)["actor"]["state_dict"]
+    b = torch.load(unbroken / "residual_last.pt", weights_only=False)["actor"]["state_dict"]
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert any(a[k].abs().max() > 0 for k in ("mu.weight", "mu.bias"))  # it trained
     assert _curve(broken) == _curve(unbroken) and len(_curve(broken)) == 3
+    # residual.pt: the actor of the first evaluation with the most successes (the fresh, zero
+    # residual at episode 0 when no trained actor beat the base)
+    curve = _curve(broken)
+    first_best = max(range(len(curve)), key=lambda i: (int(curve[i]["successes"]), -i))
+    chosen = torch.load(broken / "residual.pt", weights_only=False)["actor"]["state_dict"]
+    if first_best == 0:
+        assert all(chosen[k].abs().max() == 0 for k in ("mu.weight", "mu.bias"))
+    elif first_best == len(curve) - 1:
+        assert all(torch.equal(chosen[k], a[k]) for k in a)
+    else:
+        assert not all(torch.equal(chosen[k], a[k]) for k in a)
     assert _train(broken, 3, "--batch_size", "16") == 1
     err = capsys.readouterr().err
     assert "training.batch_size: checkpoint 8, now 16" in err
 
     out_csv = tmp_path / "rollouts.csv"
-    assert main(["evaluate", "--policy", "residual", "--residual", str(broken), "--encoders",
+    assert main(["evaluate", "--policy", "residual", "--residual", str(broken / "residual_last.pt"),
+                 "--encoders",
                  ENCODERS, "--scenario_name", "Shift", "--scenario_text",
                  "{controller: {max_actions: 4}}", "--n", "1", "--processes", "1",
                  "--csv", str(out_csv), "--json"]) == 0
@@ -204,6 +217,26 @@ def test_train_residual_checkpoints_resumes_as_an_unbroken_run_and_refuses_other
     assert 0.0 < float(row["residual_translation_m"]) <= 0.0015 * 3 ** 0.5
     assert 0.0 <= float(row["residual_rotation_rad"]) <= np.radians(3) * 3 ** 0.5
 
+
+
+def test_the_actor_learns_at_its_own_rate_and_the_critics_at_sacs():
+    from mimictouch_drake.rl.training import TrainingConfig, _make_sac
+
+    model = _make_sac(TrainingConfig(hidden=[16], learning_rate=3e-4, actor_learning_rate=5e-5),
+                      10, "cpu")
+    rng = np.random.default_rng(0)
+    for _ in range(32):
+        obs = rng.normal(size=(1, 10)).astype(np.float32)
+        model.replay_buffer.add(obs, obs, rng.uniform(-1, 1, (1, 6)).astype(np.float32),
+                                np.array([rng.normal()]), np.array([False]), [{}])
+    before = model.actor.mu.weight.detach().clone()
+    model.train(gradient_steps=3, batch_size=16)
+    assert [g["lr"] for g in model.actor.optimizer.param_groups] == [5e-5]
+    assert [g["lr"] for g in model.critic.optimizer.param_groups] == [3e-4]
+    # Adam's first steps move each weight by about the learning rate
+    assert 0 < float((model.actor.mu.weight.detach() - before).abs().max()) <= 3 * 5e-5 * 1.01
+    with pytest.raises(ValueError, match="actor_learning_rate"):
+        TrainingConfig(actor_learning_rate=0.0)
 
 
 def test_critic_burn_in_moves_the_critics_and_leaves_the_actor_as_it_was():

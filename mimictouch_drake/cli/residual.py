@@ -19,7 +19,8 @@ def _train_residual(args: argparse.Namespace) -> int:
         raise ValueError("train-residual: needs --encoders (the residual observes y_T and y_A)")
     overrides = {k: getattr(args, k) for k in ("episodes_per_iteration", "seed_episodes",
                                                "eval_episodes", "eval_every", "batch_size",
-                                               "updates_per_step", "critic_burn_in_updates")
+                                               "updates_per_step", "critic_burn_in_updates",
+                                               "actor_learning_rate")
                  if getattr(args, k) is not None}
     config = TrainingConfig(seed=args.seed, **overrides)
     if args.graphviz:
@@ -48,8 +49,10 @@ def _train_residual(args: argparse.Namespace) -> int:
     print(f"train-residual on {args.scenario_name}: {s['episodes']} episodes, {s['env_steps']} "
           f"steps in {s['wall_time_s']:.0f} s{' (resumed)' if result.resumed else ''}; held-out "
           f"success {100 * s['success_rate']:.0f}% (95% Wilson {100 * s['ci_low']:.0f}-"
-          f"{100 * s['ci_high']:.0f}%), base alone {100 * s['knn_success_rate']:.0f}%; written "
-          f"to {args.out}")
+          f"{100 * s['ci_high']:.0f}%), base alone {100 * s['knn_success_rate']:.0f}%; "
+          f"residual.pt holds the actor after {s['selected_episodes']} episodes (held-out "
+          f"{100 * s['selected_success_rate']:.0f}%, the best evaluation; report success on "
+          f"other seeds), residual_last.pt the last; written to {args.out}")
     print_json(args, s)
     return 0
 
@@ -80,6 +83,8 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
                     help="SAC updates per new environment step (default 1)")
     tr.add_argument("--critic_burn_in_updates", type=int,
                     help="first SAC updates that train the critics only (default 1000)")
+    tr.add_argument("--actor_learning_rate", type=float,
+                    help="the actor's learning rate (default: SAC's 3e-4, the critics' too)")
     tr.add_argument("--reward_offset", type=float, default=0.0,
                     help="added to the reward of every unsuccessful step (default 0, the paper's "
                     "formula; -0.5 makes succeeding sooner pay more: README, Residual SAC)")

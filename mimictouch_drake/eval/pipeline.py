@@ -275,7 +275,9 @@ def PipelineReport(result: PipelineResult) -> str:
               f"| residual SAC (`rl/`) | {rl['episodes']} training episodes, {rl['env_steps']} "
               f"steps in {rl['wall_time_s'] / 60:.1f} min; on its held-out seeds "
               f"{100 * rl['success_rate']:.0f}% (95% interval {100 * rl['ci_low']:.0f}-"
-              f"{100 * rl['ci_high']:.0f}%), the kNN alone {100 * rl['knn_success_rate']:.0f}% |"]
+              f"{100 * rl['ci_high']:.0f}%), the kNN alone {100 * rl['knn_success_rate']:.0f}%; "
+              f"the residual below is the actor after {rl['selected_episodes']} episodes, the best "
+              f"on those seeds ({100 * rl['selected_success_rate']:.0f}%) |"]
     directions = list(next(iter(n["shifts"].values())))
     lines += ["", f"Successes, rate and 95% Wilson interval; trained on `{n['scenario']}`, the "
               "Shift columns zero-shot (the hole moved 8 mm):", "",

@@ -12,7 +12,11 @@ After every iteration, written atomically into `out`:
   checkpoint.pt      everything to resume: SAC's networks and optimizers, the entropy
                      coefficient, RNG states, counters, the curve, the settings; the replay buffer
                      is in `buffer/` (one file per iteration, written once)
-  residual.pt        what inference needs (`LoadResidual`): the actor, the normalization, the base
+  residual.pt        what inference needs (`LoadResidual`): the actor, the normalization, the
+                     base; the actor of the best evaluation so far (the fresh, zero residual
+                     until one beats it; ties keep the earlier), so the held-out seeds of the
+                     curve are a validation set: report success on other seeds
+  residual_last.pt   the same for the actor of the last iteration
   learning_curve.csv success on the fixed held-out seeds every `eval_every` episodes, with 95%
   learning_curve.png Wilson intervals, against episodes and wall-clock hours, the base alone as a line
 
@@ -22,6 +26,7 @@ library, other encoders, scenario or settings is refused, naming what differs.
 
 from __future__ import annotations
 
+import copy
 import csv
 import io
 import json
@@ -62,6 +67,9 @@ class TrainingConfig:
     # SAC minibatch size (half new transitions, half replayed).
     batch_size: int = 256
     learning_rate: float = 3e-4
+    # The actor's learning rate (None: learning_rate); the critics and the entropy coefficient
+    # keep learning_rate.
+    actor_learning_rate: float | None = None
     gamma: float = 0.99
     tau: float = 0.005
     # Entropy coefficient: "auto" (learned), "auto_<initial>" or a number.
@@ -102,6 +110,9 @@ class TrainingConfig:
         for name in ("learning_rate", "tau", "initial_std"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"training.{name}: must be > 0, got {getattr(self, name)}")
+        if self.actor_learning_rate is not None and not self.actor_learning_rate > 0:
+            raise ValueError("training.actor_learning_rate: must be > 0 or None, got "
+                             f"{self.actor_learning_rate}")
         if not 0 < self.gamma <= 1:
             raise ValueError(f"training.gamma: must be in (0, 1], got {self.gamma}")
         if not self.hidden or min(self.hidden) < 1:
@@ -160,11 +171,15 @@ class TrainingResult:
     out_dir: str
     iterations: int = 0
     resumed: bool = False
+    # residual.pt's actor: after this many training episodes, with this held-out success.
+    selected_episodes: int = 0
+    selected_success_rate: float = 0.0
 
     def summary(self) -> dict:
         return {k: getattr(self, k) for k in ("episodes", "env_steps", "wall_time_s",
                                               "success_rate", "ci_low", "ci_high",
-                                              "knn_success_rate", "out_dir")}
+                                              "knn_success_rate", "selected_episodes",
+                                              "selected_success_rate", "out_dir")}
 
 
 def _dummy_env(obs_size: int):
@@ -188,7 +203,18 @@ def _make_sac(config: TrainingConfig, obs_size: int, device: str):
     from stable_baselines3 import SAC
     from stable_baselines3.common.logger import configure
 
-    model = SAC("MlpPolicy", _dummy_env(obs_size), learning_rate=config.learning_rate,
+    actor_lr = config.actor_learning_rate
+
+    class ResidualSAC(SAC):
+        """SB3's SAC, the actor's optimizer at its own learning rate."""
+
+        def _update_learning_rate(self, optimizers):
+            super()._update_learning_rate(optimizers)
+            if actor_lr is not None:
+                for group in self.actor.optimizer.param_groups:
+                    group["lr"] = actor_lr
+
+    model = ResidualSAC("MlpPolicy", _dummy_env(obs_size), learning_rate=config.learning_rate,
                 buffer_size=config.buffer_size, learning_starts=0, batch_size=config.batch_size,
                 tau=config.tau, gamma=config.gamma, ent_coef=config.ent_coef,
                 replay_buffer_class=_recent_half_buffer_class(),
@@ -205,8 +231,6 @@ def _make_sac(config: TrainingConfig, obs_size: int, device: str):
 def _TrainCriticsOnly(model, updates: int, batch_size: int) -> None:
     """`updates` SAC updates of the critics alone: the actor's and the entropy coefficient's
     weights and optimizer states are put back after SB3's update."""
-    import copy
-
     kept = (copy.deepcopy(model.actor.state_dict()),
             copy.deepcopy(model.actor.optimizer.state_dict()),
             model.log_ent_coef.detach().clone(),
@@ -443,6 +467,8 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
                 "next_eval": 0}
     curve, chunks = [], []
     knn_rate = None
+    # residual.pt's actor: the best evaluation's (strictly better than every earlier one)
+    best = {"episodes": 0, "successes": -1, "actor": None}
     if saved is not None:
         model.policy.load_state_dict(saved["policy"])
         model.actor.optimizer.load_state_dict(saved["actor_optimizer"])
@@ -454,6 +480,7 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
         model._n_updates = saved["n_updates"]
         counters.update(saved["counters"])
         curve, chunks, knn_rate = saved["curve"], saved["chunks"], saved["knn_success_rate"]
+        best = saved["best"]
         for name in chunks:
             for e in _load_buffer_chunk(out / name):
                 _add_episode(model.replay_buffer, e)
@@ -477,19 +504,28 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
                                         if model.ent_coef_optimizer is not None else None),
                  "n_updates": model._n_updates, "counters": dict(counters), "curve": curve,
                  "chunks": chunks, "knn_success_rate": knn_rate,
-                 "recent_start": int(model.replay_buffer.recent_start), "rng": _rng_state()}
+                 "recent_start": int(model.replay_buffer.recent_start), "best": best,
+                 "rng": _rng_state()}
         data = io.BytesIO()
         torch.save(state, data)
         WriteAtomically(checkpoint_path, data.getvalue())
         with torch.random.fork_rng(devices=[]):  # building the copy draws initial weights
-            actor = ResidualActor.from_sb3(model.actor).cpu()
-        SaveResidual(out / "residual.pt", actor, normalizer,
-                     base=settings["base"], encoders_identity=settings["encoders"],
-                     library_sha256=settings["library_sha256"], scenario_name=scenario_name)
+            last = ResidualActor.from_sb3(model.actor).cpu()
+        chosen = copy.deepcopy(last)
+        chosen.load_state_dict(best["actor"])
+        for name, actor in (("residual.pt", chosen), ("residual_last.pt", last)):
+            SaveResidual(out / name, actor, normalizer,
+                         base=settings["base"], encoders_identity=settings["encoders"],
+                         library_sha256=settings["library_sha256"], scenario_name=scenario_name)
         if curve:
             _write_curve(out, curve)
 
     def record(successes, n):
+        if successes > best["successes"]:
+            with torch.random.fork_rng(devices=[]):
+                actor = ResidualActor.from_sb3(model.actor).cpu()
+            best.update(episodes=counters["episodes"], successes=successes,
+                        actor={k: v.clone() for k, v in actor.state_dict().items()})
         low, high = WilsonInterval(successes, n)
         curve.append({"episodes": counters["episodes"], "env_steps": counters["env_steps"],
                       "wall_time_s": counters["wall_time_s"],
@@ -511,7 +547,8 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
                               success_rate=last["success_rate"], ci_low=last["ci_low"],
                               ci_high=last["ci_high"], knn_success_rate=knn_rate,
                               out_dir=str(out), iterations=counters["iterations"],
-                              resumed=resumed)
+                              resumed=resumed, selected_episodes=best["episodes"],
+                              selected_success_rate=best["successes"] / last["n"])
 
     if resumed and not budget_left():
         return result()  # nothing left to do: no workers to start
