@@ -37,6 +37,7 @@ from mimictouch_drake.world import FIXTURES
 
 if TYPE_CHECKING:
     from pydrake.geometry import Meshcat
+    from pydrake.systems.framework import System
 
     from mimictouch_drake.backends.backend import Backend
     from mimictouch_drake.success import InsertionOutcome
@@ -94,11 +95,15 @@ class RolloutRunner:
     worker builds its diagram once per setting. Outcomes are those of a new build for each seed,
     in whatever order the seeds run."""
 
-    def __init__(self, scenario: Scenario, spec: PolicySpec, *, meshcat: Meshcat | None = None):
+    def __init__(self, scenario: Scenario, spec: PolicySpec, *, meshcat: Meshcat | None = None,
+                 policy: System | None = None):
+        """`policy`, when given, is used instead of the one `spec` names (e.g. the same kNN
+        policy on a library that records its queries: `eval/knn_trace.py`)."""
         from mimictouch_drake.simulation import InsertionEpisode
 
         self.spec = spec
-        self.episode = InsertionEpisode(scenario, policy=MakePolicy(spec, scenario),
+        policy = MakePolicy(spec, scenario) if policy is None else policy
+        self.episode = InsertionEpisode(scenario, policy=policy,
                                         residual=MakeResidual(spec, scenario), meshcat=meshcat)
         self._fresh = True  # not yet run: it stands at the start of its scenario's seed
         controller = self.episode.diagram.GetSubsystemByName("controller")

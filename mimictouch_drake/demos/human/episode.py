@@ -6,6 +6,9 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from pydrake.geometry import GeometryId
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import ContactResults
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from mimictouch_drake.demos.human.config import HumanDemoConfig
@@ -17,8 +20,9 @@ from mimictouch_drake.success import EvaluateInsertion
 from mimictouch_drake.world import FIXTURES
 
 
-def _contact_phase(results, peg_geometries, fixture_geometries, X_WF, p_WB, r_hole,
-                   v_slide) -> int:
+def ContactPhase(results: ContactResults, peg_geometries: set[GeometryId],
+                 fixture_geometries: set[GeometryId], X_WF: RigidTransform, p_WB: np.ndarray,
+                 r_hole: float, v_slide: float) -> int:
     """Ground truth: 0 no peg-fixture contact, 1 touching the rim, 2 sliding, 3 inserted.
 
     Sliding is the peg's bottom moving over 2 mm/s while it touches the fixture: a stuck peg (the
@@ -73,7 +77,7 @@ class HumanDemoEpisode:
             v = 0.0 if p_prev is None else np.linalg.norm((p_WB - p_prev)[:2]) / period
             p_prev = p_WB
             results = self.plant.get_contact_results_output_port().Eval(plant_context)
-            phases.append(_contact_phase(results, peg_geometries, fixture_geometries, X_WF, p_WB,
+            phases.append(ContactPhase(results, peg_geometries, fixture_geometries, X_WF, p_WB,
                                          fixture_info.hole_radius, v))
             phase_times.append(t)
             hp = int(self.human.GetOutputPort("phase").Eval(human_context)[0])
