@@ -6,5 +6,6 @@
   shifts.py        the paper's Shift protocol in four directions, and the library it uses
   encoder_eval.py  nearest-neighbour retrieval of the contact phase from embeddings
   serial_plot.py   the paper's action-serial-number plot
+  knn_trace.py     one kNN rollout traced tick by tick: neighbours, distances by input, frames
   pipeline.py      demos -> encoders -> library -> residual SAC -> closed loop, with report.md
 """
