@@ -293,4 +293,6 @@ def test_a_residual_learns_to_reach_the_shifted_hole_the_scripted_insertion_miss
                                             residual=str(tmp_path / "rl")),
                        n=HELD_OUT, seed=config.eval_seed_start, processes=2, progress=False)
     print([o.reason for o in learned.outcomes])
-    assert learned.successes == round(result.success_rate * HELD_OUT)
+    # residual.pt is the actor of the best evaluation: here the last (the base made 0)
+    assert result.selected_episodes == LEARNING_EPISODES
+    assert learned.successes == round(result.selected_success_rate * HELD_OUT)

@@ -201,7 +201,7 @@ def _dummy_env(obs_size: int):
 
 def _make_sac(config: TrainingConfig, obs_size: int, device: str):
     from stable_baselines3 import SAC
-    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.logger import Logger
 
     actor_lr = config.actor_learning_rate
 
@@ -219,7 +219,7 @@ def _make_sac(config: TrainingConfig, obs_size: int, device: str):
                 tau=config.tau, gamma=config.gamma, ent_coef=config.ent_coef,
                 replay_buffer_class=_recent_half_buffer_class(),
                 policy_kwargs={"net_arch": list(config.hidden)}, seed=config.seed, device=device)
-    model.set_logger(configure(None, []))
+    model.set_logger(Logger(folder=None, output_formats=[]))  # (configure() makes a /tmp folder)
     with torch.no_grad():  # the fresh residual is exactly zero; exploration from initial_std
         model.actor.mu.weight.zero_()
         model.actor.mu.bias.zero_()
