@@ -288,3 +288,16 @@ def test_library_file_fields_are_checked(library, tmp_path):
     for message, changes in bad.items():
         with pytest.raises(ValueError, match=f"bad.npz: {message}"):
             DemoLibrary.load(_rewrite(path, tmp_path / "bad.npz", **changes))
+
+
+def test_a_pose_part_that_never_varies_keeps_unit_scale_not_its_rounding():
+    """Every key with one orientation: the rotation features differ by rounding alone (~1e-16),
+    which must not become the scale that divides them."""
+    keys = _trajectory_keys(n_traj=3, T=10)
+    turns = 2 * np.pi * np.arange(len(keys["X_WE"]))  # one rotation, rounded differently
+    keys["X_WE"][:, :3, :3] = Rotation.from_euler(
+        "xyz", np.stack([np.pi + 0.3 + turns, np.full_like(turns, 0.2), 0.7 - turns], 1)).as_matrix()
+    lib = DemoLibrary.from_keys(**keys, k=3, search_rank=6)
+    assert lib.pose_part_scales[1] == 1.0 and lib.pose_part_scales[0] > 0.001
+    q = lib.query_keys(keys["tactile"][0], keys["audio"][0], keys["X_WE"][0])
+    assert np.abs(q["pose"][3:]).max() < 1e-6  # the query's tilt features stay rounding-sized

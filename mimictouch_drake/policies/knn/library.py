@@ -142,7 +142,9 @@ class DemoLibrary:
         pose = pose_features(X, R_ref)
         part_scales = np.array([max_pairwise_distance(pose[:, s], exact_limit=exact_limit)[0]
                                 for s in (slice(0, 3), slice(3, 6))])
-        part_scales[part_scales == 0] = 1.0
+        # a part that never varies (every pose the same orientation, say) differs by rounding
+        # alone: 1e-16 would blow its distances up to 1e15
+        part_scales[part_scales < 1e-9] = 1.0
         raw["pose"] = pose / np.repeat(part_scales, 3)
 
         keys, scales, exact, projections = {}, {}, {}, {}
