@@ -5,6 +5,9 @@
   encoders.py    Encoders: the trained (or random) tactile and audio encoders as one object
   training.py    train_encoders: both encoders on a dataset, resumably, with checkpoints
   action_mse.py  the paper's action MSE
+  mulsa.py       the MULSA baseline's network (tokens, self-attention, MLP head) and its file
+  mulsa_config.py    MulsaConfig: its settings and their defaults (no torch)
+  mulsa_training.py  train_mulsa: that network on precomputed inputs, resumably
   neighbours.py  nearest rows and randomized principal directions (numpy), shared by kNN and eval
 
 Nothing here imports Drake: it can be used, tested and trained without it. The Drake systems
