@@ -3,7 +3,7 @@
 `PackFiles` reads each named file once, on the driver; the Ray backend puts the result into
 Ray's object store, and each worker writes its copies with `UnpackFiles` into a folder of its
 own and builds its state from there. Only the files named are sent (a policy's library, its
-encoders' `encoders.pt`, a residual's `residual.pt`), never the folders around them.
+encoders' `encoders.pt`, a residual's `residual.pt`, a MULSA's `mulsa.pt`), never the folders around them.
 """
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ Spec = TypeVar("Spec")
 def SpecFiles(spec: Any) -> dict[str, str]:
     """{field: file} of the files a worker's spec names (a `PolicySpec`, an `EnvSpec`): its
     `library` and `demo` as they are, its `encoders` folder's `encoders.pt` (random encoders
-    name no file), its `residual` (a `train-residual` folder's `residual.pt`)."""
+    name no file), its `residual` (a `train-residual` folder's `residual.pt`), its `mulsa` (a
+    `train-mulsa` folder's `mulsa.pt`)."""
     files = {name: getattr(spec, name) for name in ("library", "demo")
              if getattr(spec, name, None)}
     encoders = getattr(spec, "encoders", None)
@@ -33,6 +34,10 @@ def SpecFiles(spec: Any) -> dict[str, str]:
     if residual:
         path = Path(residual)
         files["residual"] = str(path / "residual.pt" if path.is_dir() else path)
+    mulsa = getattr(spec, "mulsa", None)
+    if mulsa:
+        path = Path(mulsa)
+        files["mulsa"] = str(path / "mulsa.pt" if path.is_dir() else path)
     return files
 
 

@@ -245,12 +245,20 @@ def _Fingerprint(path: Path) -> list:
     return [stat.st_size, stat.st_mtime_ns]
 
 
+# PolicySpec fields added after runs were journaled: left out of a run's identity while unset, so
+# that those runs' rollouts are still reused.
+_FIELDS_ADDED_LATER = ("mulsa",)
+
+
 def _RunIdentity(scenario: Scenario, spec: PolicySpec) -> dict:
     """What must match for a run's finished rollouts to be reused: the scenario, the policy, and
     the files the policy reads (a rebuilt library or retrained encoders make another run; a
     rewritten file beside them that the policy does not read, such as the encoders' config.json,
     does not)."""
     policy = asdict(spec)
+    for name in _FIELDS_ADDED_LATER:  # unset, as in the journals of runs from before they were
+        if policy.get(name) is None:
+            policy.pop(name, None)
     files = {v: _Fingerprint(Path(v)) for v in SpecFiles(spec).values() if Path(v).exists()}
     return {"format": RUN_FORMAT, "scenario": yaml_dump_typed(scenario), "policy": policy,
             "files": files}

@@ -20,7 +20,7 @@ from mimictouch_drake.scenario import Scenario
 if TYPE_CHECKING:  # torch is imported only when encoders are loaded
     from mimictouch_drake.learning.encoders import Encoders
 
-POLICIES = ("knn", "openloop", "scripted", "residual")
+POLICIES = ("knn", "openloop", "scripted", "residual", "mulsa")
 
 
 @dataclass(frozen=True)
@@ -33,7 +33,9 @@ class PolicySpec:
     `demo` (a dataset file) and `demo_index` (which trajectory's actions to replay);
     "scripted": the scripted insertion, which believes the hole is where the scenario's script
     says; "residual": `residual` (a `train-residual` folder or its residual.pt) on top of its
-    base, the kNN policy of `library` and `encoders` (or the scripted insertion, with `encoders`).
+    base, the kNN policy of `library` and `encoders` (or the scripted insertion, with `encoders`);
+    "mulsa": `mulsa` (a `train-mulsa` folder or its mulsa.pt) and the `encoders` it was trained
+    on.
     """
 
     kind: str
@@ -43,6 +45,7 @@ class PolicySpec:
     demo_index: int = 0
     weights: tuple[float, float, float] | None = None
     residual: str | None = None
+    mulsa: str | None = None
 
     def validate(self) -> None:
         if self.kind not in POLICIES:
@@ -61,6 +64,13 @@ class PolicySpec:
                                  "the encoders (--encoders; and --library for a kNN base)")
             if self.library and not Path(self.library).is_file():
                 raise ValueError(f"policy residual: library file {self.library} does not exist")
+        if self.kind == "mulsa":
+            if not self.mulsa or not self.encoders:
+                raise ValueError("policy mulsa: needs the trained MULSA (--mulsa, a train-mulsa "
+                                 "folder or its mulsa.pt) and the encoders it was trained on "
+                                 "(--encoders)")
+            if not Path(self.mulsa).exists():
+                raise ValueError(f"policy mulsa: {self.mulsa} does not exist")
         if self.kind == "knn" and not Path(self.library).is_file():
             raise ValueError(f"policy knn: library file {self.library} does not exist")
         if self.kind == "openloop" and not Path(self.demo).is_file():
@@ -110,6 +120,8 @@ def MakePolicy(spec: PolicySpec, scenario: Scenario) -> System | None:
                                  f"no demo_index {spec.demo_index}")
             _loaded[key] = trajectories[spec.demo_index]
         return OpenLoopPolicy.FromTrajectory(_loaded[key], rate=scenario.controller.policy_rate)
+    if spec.kind == "mulsa":
+        return _MakeMulsa(spec, scenario)
     from mimictouch_drake.policies.knn.library import DemoLibrary
     from mimictouch_drake.policies.knn.system import MakeKnnPolicy
 
@@ -121,6 +133,20 @@ def MakePolicy(spec: PolicySpec, scenario: Scenario) -> System | None:
     if spec.weights is not None:
         library = library.with_weights(spec.weights)
     return MakeKnnPolicy(library, encoders, rate=scenario.controller.policy_rate)
+
+
+def _MakeMulsa(spec: PolicySpec, scenario: Scenario) -> System:
+    from mimictouch_drake.policies.mulsa.predictor import MODEL_FILE, MulsaPredictor
+    from mimictouch_drake.policies.mulsa.system import MakeMulsaPolicy
+
+    path = Path(spec.mulsa)
+    path = path / MODEL_FILE if path.is_dir() else path
+    key = ("mulsa", str(path), os.path.getmtime(path) if path.exists() else 0, spec.encoders)
+    if key not in _loaded:
+        encoders = LoadEncoders(spec.encoders)
+        _loaded[key] = (MulsaPredictor.load(path, encoders=encoders), encoders)
+    predictor, encoders = _loaded[key]
+    return MakeMulsaPolicy(predictor, encoders, rate=scenario.controller.policy_rate)
 
 
 def _LoadedResidual(spec: PolicySpec):
