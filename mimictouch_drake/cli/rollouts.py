@@ -21,6 +21,8 @@ def _add_policy_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--encoders", help="knn: " + ENCODERS_HELP)
     parser.add_argument("--residual", help="residual: a train-residual folder (or its "
                         "residual.pt), on top of the kNN policy of --library and --encoders")
+    parser.add_argument("--mulsa", help="mulsa: a train-mulsa folder (or its mulsa.pt); with "
+                        "--encoders, those it was trained on")
     parser.add_argument("--demo", help="openloop: the dataset holding the demo to replay")
     parser.add_argument("--demo_index", type=int, default=0,
                         help="openloop: which trajectory of --demo to replay (default 0)")
@@ -35,7 +37,7 @@ def _spec(args):
     from mimictouch_drake.policies.factory import PolicySpec
 
     return PolicySpec(args.policy, library=args.library, encoders=args.encoders, demo=args.demo,
-                      demo_index=args.demo_index, residual=args.residual)
+                      demo_index=args.demo_index, residual=args.residual, mulsa=args.mulsa)
 
 
 def _percent(x: float) -> str:
@@ -130,7 +132,8 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
         "evaluate", help="closed-loop rollouts of a policy from randomized start poses: "
                          "k/N successes with a 95%% Wilson interval")
     add_scenario_arguments(ev)
-    ev.add_argument("--policy", required=True, choices=["knn", "openloop", "scripted", "residual"])
+    ev.add_argument("--policy", required=True,
+                    choices=["knn", "openloop", "scripted", "residual", "mulsa"])
     _add_policy_arguments(ev)
     ev.add_argument("--csv", required=True,
                     help="file for the outcome of every rollout, written as each finishes; "
