@@ -1,7 +1,8 @@
 # Insertion scenarios of the MimicTouch paper (appendix "Generalization Setting").
 # Each names a complete diagram: `mimictouch simulate --scenario_file diagrams/insertion.yaml
 # --scenario_name Default`. Fields not given keep the defaults of mimictouch_drake/scenario.py.
-# The scripted insertion always believes the hole is at the Default position, upright.
+# The scripted insertion believes the hole is at the Default position, upright, unless a
+# scenario's `script` says otherwise (eval/generalization.py's TruePoseScript tells it the truth).
 
 Default:
   fixture: {name: hole, translation: [0.55, 0.0, 0.05]}
@@ -20,12 +21,19 @@ ShiftPlusY:
 ShiftMinusY:
   fixture: {name: hole, translation: [0.55, -0.008, 0.05]}
 
-# The hole tilted 10 and 20 degrees about the y axis (the paper tilts in +/-x).
+# The hole tilted 10 and 20 degrees about the y axis (the paper tilts in +/-x): Tilt10 and
+# Tilt20 lean the hole axis toward +x, Tilt10Minus and Tilt20Minus toward -x.
 Tilt10:
   fixture: {name: hole, translation: [0.55, 0.0, 0.05], rpy_deg: [0.0, 10.0, 0.0]}
 
 Tilt20:
   fixture: {name: hole, translation: [0.55, 0.0, 0.05], rpy_deg: [0.0, 20.0, 0.0]}
+
+Tilt10Minus:
+  fixture: {name: hole, translation: [0.55, 0.0, 0.05], rpy_deg: [0.0, -10.0, 0.0]}
+
+Tilt20Minus:
+  fixture: {name: hole, translation: [0.55, 0.0, 0.05], rpy_deg: [0.0, -20.0, 0.0]}
 
 # Two-stage dense packing: a 25-degree flare (r 30 -> 22 mm), then a 20 mm cylinder, 50 mm deep.
 TwoStage:

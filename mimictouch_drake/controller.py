@@ -16,6 +16,7 @@ so is the optional residual policy, whose action is clipped to the paper's limit
 from __future__ import annotations
 
 import numpy as np
+from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import ConstantVectorSource
 
@@ -34,7 +35,8 @@ def MakeScriptedInsertion(scenario: Scenario) -> ScriptedInsertion:
         rate=scenario.controller.policy_rate, hole_translation=s.hole_translation,
         peg_bottom_offset=PegBottomOffset(scenario.peg), approach_clearance=s.approach_clearance,
         approach_step=s.approach_step, insert_step=s.insert_step,
-        rotation_step=np.radians(s.rotation_step_deg), insert_depth=s.insert_depth)
+        rotation_step=np.radians(s.rotation_step_deg), insert_depth=s.insert_depth,
+        hole_rotation=RotationMatrix(RollPitchYaw(np.radians(s.hole_rpy_deg))))
 
 
 def _WireInputs(builder: DiagramBuilder, system: System, exported: set) -> None:

@@ -70,6 +70,10 @@ class ControllerConfig:
 class ScriptConfig:
     # Where the script believes the hole is (it is not told about shifts or tilts), world, m.
     hole_translation: list[float] = field(default_factory=lambda: [0.55, 0.0, 0.05])
+    # How it believes the hole is oriented, roll-pitch-yaw in degrees (upright unless told, as
+    # `eval.generalization.TruePoseScript` tells it the fixture's true pose); it approaches and
+    # inserts along the believed hole axis.
+    hole_rpy_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     # Height of the peg's bottom above the rim at the end of the approach, m.
     approach_clearance: float = 0.015
     # Largest translation per action while approaching and while inserting, m.
@@ -82,6 +86,7 @@ class ScriptConfig:
 
     def validate(self, name: str = "script") -> None:
         require_vector(self.hole_translation, 3, f"{name}.hole_translation")
+        require_vector(self.hole_rpy_deg, 3, f"{name}.hole_rpy_deg")
         for key in ("approach_clearance", "approach_step", "insert_step", "rotation_step_deg",
                     "insert_depth"):
             require(getattr(self, key) > 0, f"{name}.{key}", f"must be > 0, got {getattr(self, key)}")
