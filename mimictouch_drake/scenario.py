@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-from pydrake.common.yaml import yaml_load, yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
@@ -32,7 +32,8 @@ from mimictouch_drake.sensors.tactile.sensor import TactileSensorConfig
 from mimictouch_drake.validation import ScenarioError, require, require_vector
 from mimictouch_drake.world import FIXTURES, FixtureConfig, StartConfig
 
-__all__ = ["ControllerConfig", "LoadScenario", "Scenario", "ScenarioError", "ScriptConfig"]
+__all__ = ["ControllerConfig", "LoadScenario", "Scenario", "ScenarioError", "ScenarioYaml",
+           "ScriptConfig"]
 
 
 @dataclass
@@ -258,6 +259,25 @@ def LoadScenario(*, filename: str | Path | None = None, scenario_name: str | Non
     except (RuntimeError, ValueError) as e:
         raise ScenarioError(f"{where}: {e}") from None
     return scenario
+
+
+# Fields added after runs were journaled (rollout CSVs' .run.json, residual SAC checkpoints), as
+# (section, field, default): left out of `ScenarioYaml` while at their defaults, so that those
+# runs still resume.
+_FIELDS_ADDED_LATER = (("script", "hole_rpy_deg", [0.0, 0.0, 0.0]),)
+
+
+def ScenarioYaml(scenario: Scenario) -> str:
+    """The scenario as YAML (`yaml_dump_typed`), as runs record it to know their scenario again:
+    fields added later are left out while at their defaults (loading the text gives them back)."""
+    text = yaml_dump_typed(scenario)
+    for section, name, default in _FIELDS_ADDED_LATER:
+        if getattr(getattr(scenario, section), name) != default:
+            continue
+        # the field's one line ("  name: value") inside its top-level section
+        begin = text.index(f"\n  {name}:", text.index(f"\n{section}:\n"))
+        text = text[:begin] + text[text.index("\n", begin + 1):]
+    return text
 
 
 def RolloutScenario(scenario: Scenario, seed: int) -> Scenario:

@@ -12,12 +12,13 @@ from mimictouch_drake.world import FIXTURES, FixturePose, StartPose
 
 SHIFTS = {"Shift": [0.008, 0, 0], "ShiftMinusX": [-0.008, 0, 0], "ShiftPlusY": [0, 0.008, 0],
           "ShiftMinusY": [0, -0.008, 0]}
-SCENARIO_NAMES = ["Default", *SHIFTS, "Tilt10", "Tilt20", "TwoStage", "Rigid", "Soft", "Assembly"]
+TILTS = {"Tilt10": 10.0, "Tilt20": 20.0, "Tilt10Minus": -10.0, "Tilt20Minus": -20.0}
+SCENARIO_NAMES = ["Default", *SHIFTS, *TILTS, "TwoStage", "Rigid", "Soft", "Assembly"]
 
 # What the paper's generalization settings ask of each named scenario: fixture and peg.
 EXPECTED_FIXTURE = {
     "Default": ("hole", "cylinder"), **{name: ("hole", "cylinder") for name in SHIFTS},
-    "Tilt10": ("hole", "cylinder"), "Tilt20": ("hole", "cylinder"),
+    **{name: ("hole", "cylinder") for name in TILTS},
     "TwoStage": ("two_stage", "cylinder"), "Rigid": ("packing_rigid", "cylinder"),
     "Soft": ("packing_soft", "cylinder"), "Assembly": ("threaded_hole", "threaded"),
 }
@@ -57,12 +58,14 @@ def test_the_shifts_move_the_hole_8mm_in_the_papers_four_directions(scenario_fil
     np.testing.assert_array_equal(X_shift.rotation().matrix(), X_default.rotation().matrix())
 
 
-@pytest.mark.parametrize("name, degrees", [("Default", 0.0), ("Tilt10", 10.0), ("Tilt20", 20.0)])
+@pytest.mark.parametrize("name, degrees", [("Default", 0.0), *TILTS.items()])
 def test_tilted_holes_axis_angle(scenario_file, name, degrees):
     z_F = FixturePose(load(scenario_file, name).fixture).rotation().matrix()[:, 2]
-    assert np.degrees(np.arccos(np.clip(z_F[2], -1, 1))) == pytest.approx(degrees, abs=1e-9)
-    # Tilted about world y: the hole axis leans in the x-z plane.
+    assert np.degrees(np.arccos(np.clip(z_F[2], -1, 1))) == pytest.approx(abs(degrees), abs=1e-9)
+    # Tilted about world y: the hole axis leans in the x-z plane, toward +x for a positive
+    # angle and toward -x for a negative one (the paper tilts in +/-x).
     assert z_F[1] == pytest.approx(0.0, abs=1e-12)
+    assert np.sign(z_F[0]) == np.sign(degrees)
 
 
 def test_scenario_text_overrides_apply_on_top_of_the_file(scenario_file):
@@ -83,6 +86,25 @@ def test_scenario_text_overrides_apply_on_top_of_the_file(scenario_file):
     plain = load(scenario_file, "Assembly")
     assert plain.robot.gripper_force != 12.5
     assert plain.fixture.translation == [0.55, 0.0, 0.03]
+
+
+def test_scenario_yaml_leaves_out_a_later_field_at_its_default(scenario_file):
+    """Runs journaled before script.hole_rpy_deg existed recorded their scenario without it: the
+    identity text leaves it out while it is upright, and keeps it once the script is told a tilt."""
+    from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+    from mimictouch_drake.scenario import ScenarioYaml
+
+    scenario = load(scenario_file, "Tilt20")
+    text = ScenarioYaml(scenario)
+    assert "hole_rpy_deg" not in text
+    assert [x for x in yaml_dump_typed(scenario).splitlines() if "hole_rpy_deg" not in x] \
+        == text.splitlines()  # nothing else left out
+    assert yaml_load_typed(schema=Scenario, data=text).script == scenario.script
+    scenario.script.hole_rpy_deg = [0.0, 20.0, 0.0]
+    told = ScenarioYaml(scenario)
+    assert told == yaml_dump_typed(scenario)
+    assert yaml_load_typed(schema=Scenario, data=told).script.hole_rpy_deg == [0.0, 20.0, 0.0]
 
 
 def test_scenario_text_alone_overrides_defaults():

@@ -20,7 +20,8 @@ from mimictouch_drake.station import MakeStation
 from mimictouch_drake.success import EvaluateInsertion
 from mimictouch_drake.world import FIXTURES, FixturePose, StartPose
 
-SCENARIO_NAMES = ["Default", "Shift", "Tilt10", "Tilt20", "TwoStage", "Rigid", "Soft", "Assembly"]
+SCENARIO_NAMES = ["Default", "Shift", "Tilt10", "Tilt20", "Tilt20Minus", "TwoStage", "Rigid", "Soft",
+                  "Assembly"]
 POLICY_RATE = 15.0  # Hz, the paper's; the scenarios' default
 
 # Franka's published joint position limits (rad).

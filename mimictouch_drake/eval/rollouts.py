@@ -31,7 +31,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from mimictouch_drake.backends.shipping import SpecFiles, WithFiles
 from mimictouch_drake.files import WriteAtomically
 from mimictouch_drake.policies.factory import MakePolicy, MakeResidual, PolicySpec
-from mimictouch_drake.scenario import RolloutScenario, Scenario
+from mimictouch_drake.scenario import RolloutScenario, Scenario, ScenarioYaml
 from mimictouch_drake.statistics import WilsonInterval
 from mimictouch_drake.world import FIXTURES
 
@@ -265,7 +265,7 @@ def _RunIdentity(scenario: Scenario, spec: PolicySpec) -> dict:
         if policy.get(name) is None:
             policy.pop(name, None)
     files = {v: _Fingerprint(Path(v)) for v in SpecFiles(spec).values() if Path(v).exists()}
-    return {"format": RUN_FORMAT, "scenario": yaml_dump_typed(scenario), "policy": policy,
+    return {"format": RUN_FORMAT, "scenario": ScenarioYaml(scenario), "policy": policy,
             "files": files}
 
 

@@ -423,7 +423,6 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
            scenario_name: str, episodes: int | None, hours: float | None,
            config: TrainingConfig, reward: dict, processes: int | None, device: str,
            progress: bool, backend: Backend | None = None) -> TrainingResult:
-    from pydrake.common.yaml import yaml_dump_typed
     from tqdm import tqdm
 
     from mimictouch_drake.policies.factory import LoadEncoders
@@ -431,6 +430,7 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
     from mimictouch_drake.policies.residual.actor import ResidualActor
     from mimictouch_drake.policies.residual.observation import ObservationNormalizer
     from mimictouch_drake.rl.collect import ActorParameters, EnvSpec, EpisodeWorkers
+    from mimictouch_drake.scenario import ScenarioYaml
 
     if backend is None:
         from mimictouch_drake.backends.local import LocalBackend
@@ -440,7 +440,7 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
     scenario.validate()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    scenario_yaml = yaml_dump_typed(scenario)
+    scenario_yaml = ScenarioYaml(scenario)  # as checkpoints from before new fields hold it
     enc = LoadEncoders(encoders)
     settings = _settings(scenario_yaml=scenario_yaml, library=library,
                          encoders_identity=enc.identity, config=config, reward=reward)
