@@ -21,6 +21,18 @@ def WriteAtomically(path: Path, data: bytes) -> None:
         raise
 
 
+def SaveTorchAtomically(path: Path | str, obj: object) -> Path:
+    """`torch.save(obj)` into `path` by WriteAtomically (torch is imported here, on first use)."""
+    import io
+
+    import torch
+
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    WriteAtomically(Path(path), buffer.getvalue())
+    return Path(path)
+
+
 def ReadJsonObject(path: Path, error: type[Exception] = ValueError, what: str = "") -> dict:
     """Reads a JSON object from `path`; a missing file, bad JSON or another JSON value raises
     `error` with a message naming the file (and `what` it should hold)."""

@@ -30,3 +30,18 @@ def require_positive(config: object, keys: Sequence[str], name: str) -> None:
     for key in keys:
         value = getattr(config, key)
         require(math.isfinite(value) and value > 0, f"{name}.{key}", f"must be > 0, got {value}")
+
+
+
+def RequirePolicyRate(system: str, demo_rate_hz: float, rate: float, *, learned: str,
+                      fix: str) -> None:
+    """A policy runs at `rate` Hz on what was learned from `demo_rate_hz` Hz demonstrations (each
+    action one 1/demo_rate_hz s step): ValueError unless `rate` > 0 and the two agree. `learned`
+    and `fix` phrase the message ("the library holds", "build the library from")."""
+    if not rate > 0:
+        raise ValueError(f"{system}: rate must be > 0 Hz, got {rate}")
+    if abs(demo_rate_hz - rate) > 1e-9 * rate:
+        raise ValueError(f"{system}: {learned} {demo_rate_hz:g} Hz demonstrations (each action "
+                         f"one 1/{demo_rate_hz:g} s step) and the policy runs at {rate:g} Hz: "
+                         f"its actions would be replayed {rate / demo_rate_hz:g} times as fast; "
+                         f"{fix} {rate:g} Hz demonstrations")

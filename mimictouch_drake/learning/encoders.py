@@ -31,7 +31,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from mimictouch_drake.files import CheckFormat, WriteAtomically
+from mimictouch_drake.files import CheckFormat, SaveTorchAtomically
 from mimictouch_drake.learning.byol import (BYOL, BYOLConfig, build_backbone, resize_square,
                                             resolve_device, to_float_images)
 from mimictouch_drake.learning.byol_a import (BYOLA, BYOLAConfig, SpectrogramStats,
@@ -204,10 +204,7 @@ class Encoders:
                  "tactile_state": {k: v.cpu() for k, v in self.tactile_encoder.state_dict().items()},
                  "audio_state": {k: v.cpu() for k, v in self.audio_encoder.state_dict().items()},
                  "audio_mean": self.audio_stats.mean, "audio_std": self.audio_stats.std}
-        buffer = io.BytesIO()
-        torch.save(state, buffer)
-        WriteAtomically(path, buffer.getvalue())
-        return path
+        return SaveTorchAtomically(path, state)
 
     def embed_tactile(self, images: np.ndarray) -> np.ndarray:
         """uint8 (N, H, W, 3) tactile images -> float32 (N, tactile_dim)."""

@@ -26,14 +26,13 @@ torch only; no Drake imports.
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
-from mimictouch_drake.files import CheckFormat, WriteAtomically
+from mimictouch_drake.files import CheckFormat, SaveTorchAtomically
 from mimictouch_drake.learning.mulsa_config import MulsaConfig
 
 INPUTS = ("tactile", "audio", "pose")  # the token order
@@ -108,10 +107,7 @@ class MulsaNet(nn.Module):
         state = {"format": NET_FORMAT, "schema_version": NET_SCHEMA_VERSION, "dims": self.dims,
                  "config": self.config.asdict(), "metadata": metadata,
                  "state_dict": {k: v.detach().cpu() for k, v in self.state_dict().items()}}
-        buffer = io.BytesIO()
-        torch.save(state, buffer)
-        WriteAtomically(Path(path), buffer.getvalue())
-        return Path(path)
+        return SaveTorchAtomically(path, state)
 
 
 def load_mulsa_net(path: Path | str) -> tuple[MulsaNet, dict]:

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mimictouch_drake.files import CheckFormat, WriteAtomically
+from mimictouch_drake.files import CheckFormat, SaveTorchAtomically, WriteAtomically
 from mimictouch_drake.learning.byol import resolve_device
 from mimictouch_drake.learning.mulsa import ACTION_SIZE, INPUTS, MulsaNet
 from mimictouch_drake.learning.mulsa_config import MulsaConfig
@@ -144,12 +144,6 @@ def _check_config(path: Path, saved: dict, wanted: dict) -> None:
         raise MulsaCheckpointError(f"{path}: the run in this folder has another configuration ("
                                    + "; ".join(diffs[:4]) + "); use another --out, or the same "
                                    "settings and demonstrations to resume")
-
-
-def _write_torch(path: Path, state: dict) -> None:
-    buffer = io.BytesIO()
-    torch.save(state, buffer)
-    WriteAtomically(path, buffer.getvalue())
 
 
 def _write_curve(path: Path, step_losses: list, history: list) -> None:
@@ -267,7 +261,7 @@ def _train(data, out_dir, config, *, epochs, device, seed, progress, on_epoch, i
             history.append({"epoch": epoch + 1, "loss": total / n})
             bar.set_postfix(loss=f"{history[-1]['loss']:.4f}")
             net.eval()
-            _write_torch(checkpoint_path, {
+            SaveTorchAtomically(checkpoint_path, {
                 "format": CHECKPOINT_FORMAT, "schema_version": CHECKPOINT_SCHEMA_VERSION,
                 "config": _json_ready(run_config), "epoch": epoch + 1,
                 "model": {k: v.detach().cpu() for k, v in net.state_dict().items()},

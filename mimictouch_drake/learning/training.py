@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Callable, Iterable, Optional, Union
 import numpy as np
 import torch
 
-from mimictouch_drake.files import WriteAtomically
+from mimictouch_drake.files import SaveTorchAtomically, WriteAtomically
 from mimictouch_drake.learning.byol import BYOL, TactileAugment, resize_square, to_float_images
 from mimictouch_drake.learning.byol_a import (BYOLA, AudioAugment, SpectrogramStats,
                                               log_mel_spectrogram)
@@ -160,12 +160,6 @@ def _check_config(path: Path, saved: dict, wanted: dict) -> None:
                               "and dataset to resume")
 
 
-def _write_torch(path: Path, state: dict) -> None:
-    buffer = io.BytesIO()
-    torch.save(state, buffer)
-    WriteAtomically(path, buffer.getvalue())
-
-
 def _write_curve(path: Path, step_losses: dict, history: list) -> None:
     import matplotlib
 
@@ -285,7 +279,7 @@ def train_encoders(dataset: Union[str, Path, list], out_dir: Union[str, Path],
         epoch_bar.set_postfix(tactile=f"{history[-1]['tactile_loss']:.3f}",
                               audio=f"{history[-1]['audio_loss']:.3f}")
         memory = audio_aug.mixup.memory
-        _write_torch(checkpoint_path, {
+        SaveTorchAtomically(checkpoint_path, {
             "format": CHECKPOINT_FORMAT, "schema_version": CHECKPOINT_SCHEMA_VERSION,
             "config": _json_ready(config), "epoch": epoch + 1,
             "tactile_model": tactile.state_dict(), "audio_model": audio.state_dict(),

@@ -41,7 +41,7 @@ import numpy as np
 import torch
 
 from mimictouch_drake.statistics import WilsonInterval
-from mimictouch_drake.files import WriteAtomically
+from mimictouch_drake.files import SaveTorchAtomically, WriteAtomically
 
 if TYPE_CHECKING:
     from mimictouch_drake.backends.backend import Backend
@@ -506,9 +506,7 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
                  "chunks": chunks, "knn_success_rate": knn_rate,
                  "recent_start": int(model.replay_buffer.recent_start), "best": best,
                  "rng": _rng_state()}
-        data = io.BytesIO()
-        torch.save(state, data)
-        WriteAtomically(checkpoint_path, data.getvalue())
+        SaveTorchAtomically(checkpoint_path, state)
         with torch.random.fork_rng(devices=[]):  # building the copy draws initial weights
             last = ResidualActor.from_sb3(model.actor).cpu()
         chosen = copy.deepcopy(last)

@@ -11,6 +11,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from mimictouch_drake.actions import ACTION_SIZE
 from mimictouch_drake.policies.knn.library import DemoLibrary
+from mimictouch_drake.validation import RequirePolicyRate
 
 if TYPE_CHECKING:
     from mimictouch_drake.learning.encoders import Encoders
@@ -37,14 +38,8 @@ class KnnPolicy(LeafSystem):
         super().__init__()
         if not isinstance(library, DemoLibrary):
             raise ValueError(f"KnnPolicy: expected a DemoLibrary, got {type(library).__name__}")
-        if not rate > 0:
-            raise ValueError(f"KnnPolicy: rate must be > 0 Hz, got {rate}")
-        if abs(library.rate_hz - rate) > 1e-9 * rate:
-            raise ValueError(f"KnnPolicy: the library holds {library.rate_hz:g} Hz demonstrations "
-                             f"(each action one 1/{library.rate_hz:g} s step) and the policy runs "
-                             f"at {rate:g} Hz: its actions would be replayed "
-                             f"{rate / library.rate_hz:g} times as fast; build the library from "
-                             f"{rate:g} Hz demonstrations")
+        RequirePolicyRate("KnnPolicy", library.rate_hz, rate, learned="the library holds",
+                          fix="build the library from")
         self._library = library
         dims = library.dims
         self._y_T = self.DeclareVectorInputPort("y_T", dims["tactile"])

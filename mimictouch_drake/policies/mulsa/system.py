@@ -11,6 +11,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from mimictouch_drake.actions import ACTION_SIZE
 from mimictouch_drake.policies.mulsa.predictor import MulsaPredictor
+from mimictouch_drake.validation import RequirePolicyRate
 
 if TYPE_CHECKING:
     from mimictouch_drake.learning.encoders import Encoders
@@ -37,14 +38,8 @@ class MulsaPolicy(LeafSystem):
         if not isinstance(predictor, MulsaPredictor):
             raise ValueError(f"MulsaPolicy: expected a MulsaPredictor, got "
                              f"{type(predictor).__name__}")
-        if not rate > 0:
-            raise ValueError(f"MulsaPolicy: rate must be > 0 Hz, got {rate}")
-        if abs(predictor.rate_hz - rate) > 1e-9 * rate:
-            raise ValueError(f"MulsaPolicy: trained on {predictor.rate_hz:g} Hz demonstrations "
-                             f"(each action one 1/{predictor.rate_hz:g} s step) and the policy "
-                             f"runs at {rate:g} Hz: its actions would be replayed "
-                             f"{rate / predictor.rate_hz:g} times as fast; train it on "
-                             f"{rate:g} Hz demonstrations")
+        RequirePolicyRate("MulsaPolicy", predictor.rate_hz, rate, learned="trained on",
+                          fix="train it on")
         self._predictor = predictor
         dims = predictor.dims
         self._y_T = self.DeclareVectorInputPort("y_T", dims["tactile"])

@@ -5,13 +5,12 @@ trained on ("knn" or "scripted") and the identities of the encoders and the libr
 from __future__ import annotations
 
 import hashlib
-import io
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import torch
 
-from mimictouch_drake.files import WriteAtomically
+from mimictouch_drake.files import SaveTorchAtomically
 
 if TYPE_CHECKING:
     from mimictouch_drake.policies.residual.actor import ResidualActor
@@ -38,9 +37,7 @@ def SaveResidual(path: str | Path, actor: ResidualActor, normalizer: Observation
              "normalizer": normalizer.to_dict(), "base": base,
              "encoders_identity": encoders_identity, "library_sha256": library_sha256,
              "scenario_name": scenario_name}
-    buffer = io.BytesIO()
-    torch.save(state, buffer)
-    return WriteAtomically(Path(path), buffer.getvalue())
+    return SaveTorchAtomically(path, state)
 
 
 def LoadResidual(path: str | Path) -> tuple[ResidualActor, ObservationNormalizer, dict]:
