@@ -95,23 +95,29 @@ def test_the_knn_controller_acts_only_at_policy_steps_from_what_the_station_sens
         assert name in graph
     station = episode.diagram.GetSubsystemByName("station")
     rate = scenario.controller.policy_rate
-    seen = {}  # policy step k -> what the station outputs as the step's updates begin
+    # policy step k -> what it reads of the station: the pose and the audio window as the step's
+    # updates begin (the monitor at t), and the tactile frame of t, which the sensor's
+    # unrestricted update makes at t before the policy's discrete update reads it (so the
+    # monitor sees it after t, in the next step)
+    seen = {}
 
     def snapshot(root_context):
         t = root_context.get_time()
-        if abs(t * rate - round(t * rate)) < 1e-9:
-            sc = station.GetMyContextFromRoot(root_context)
-            seen[round(t * rate)] = (
-                station.GetOutputPort("tactile.image").Eval(sc).data[:, :, :3].copy(),
-                np.array(station.GetOutputPort("audio.window").Eval(sc), dtype=np.float32),
-                station.GetOutputPort("ee.X_WE").Eval(sc).GetAsMatrix4())
+        sc = station.GetMyContextFromRoot(root_context)
+        k = int(np.floor(t * rate + 1e-9))
+        if abs(t * rate - k) < 1e-9 and k not in seen:
+            seen[k] = {"window": np.array(station.GetOutputPort("audio.window").Eval(sc),
+                                          dtype=np.float32),
+                       "X_WE": station.GetOutputPort("ee.X_WE").Eval(sc).GetAsMatrix4()}
+        elif k in seen and "image" not in seen[k]:
+            seen[k]["image"] = station.GetOutputPort("tactile.image").Eval(sc).data[:, :, :3].copy()
 
     times, actions, _, _ = _record(episode, also=snapshot)
     _changes_only_at_policy_steps(times, actions, rate)
     # The action after step k is the library's prediction for what the encoders make of the
     # station's outputs at step k (Drake's updates at t read the values from before t).
     for k in (3, 7, 11):
-        image, window, X_WE = seen[k]
+        image, window, X_WE = seen[k]["image"], seen[k]["window"], seen[k]["X_WE"]
         expected, _, _ = library.query(encoders.embed_tactile(image[None])[0],
                                        encoders.embed_audio(window[None])[0], X_WE)
         after = np.flatnonzero(times > k / rate + 1e-9)[0]
