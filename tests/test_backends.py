@@ -86,6 +86,33 @@ def test_a_job_whose_worker_died_is_run_again_and_the_files_reach_the_workers(
     assert "job 1: its worker died" in caplog.text and f"of {MAX_TRIES}" in caplog.text
 
 
+# Job 1 says it runs, then runs long and marks its end; job 0 ends once job 1 runs.
+def _folder(folder: str, files: dict[str, str]) -> Path:
+    return Path(folder)
+
+
+def _one_long_job(folder: Path, job: int) -> int:
+    if job == 1:
+        (folder / "running").write_text(str(os.getpid()))
+        time.sleep(60)
+        (folder / "ended").write_text("")
+    while not (folder / "running").exists():
+        time.sleep(0.05)
+    return job
+
+
+def test_leaving_the_local_results_early_stops_the_jobs_still_running(tmp_path):
+    with LocalBackend().pool(_folder, str(tmp_path), workers=2) as pool:
+        results = pool.results(_one_long_job, [0, 1])
+        assert next(results) == (0, 0)
+        results.close()  # job 1 is not wanted: its worker process is stopped now
+        worker = int((tmp_path / "running").read_text())
+        with pytest.raises(ProcessLookupError):
+            os.kill(worker, 0)
+        assert list(pool.results(_one_long_job, [0])) == [(0, 0)]  # new processes run on
+    assert not (tmp_path / "ended").exists()
+
+
 def test_asking_for_ray_without_ray_installed_says_how_to_install_it(tmp_path, monkeypatch,
                                                                      capsys):
     from mimictouch_drake.backends.factory import MakeBackend

@@ -58,6 +58,28 @@ def test_non_finite_or_non_positive_durations_are_refused(capsys, duration):
         assert "--duration" in capsys.readouterr().err
 
 
+def test_collect_and_paper_sets_hand_their_processes_to_the_collection(tmp_path, monkeypatch,
+                                                                        capsys):
+    from mimictouch_drake.demos import collect
+
+    out = tmp_path / "demos.h5"
+    assert main(["collect", "--source", "human", "--n", "2", "--out", str(out),
+                 "--processes", "0"]) == 1
+    assert "processes: must be >= 1, got 0" in capsys.readouterr().err and not out.exists()
+    asked = []
+
+    def quick(*args, **kwargs):
+        asked.append(kwargs["processes"])
+        return collect.CollectionReport(n=1, usable=1, sim_time_s=30.0)
+
+    monkeypatch.setattr(collect, "Collect", quick)
+    assert main(["collect", "--source", "human", "--n", "1", "--out", str(out),
+                 "--processes", "2"]) == 0
+    assert main(["paper-sets", "--out_dir", str(tmp_path / "sets"), "--processes", "3"]) == 0
+    assert main(["collect", "--source", "human", "--n", "1", "--out", str(out)]) == 0
+    assert asked == [2, 3, 3, 3, None]  # paper-sets: one collection per set
+
+
 def test_paper_sets_writes_the_three_sets(tmp_path, capsys):
     out = tmp_path / "sets"
     assert main(["paper-sets", "--out_dir", str(out), "--representation", "2", "--library", "1",

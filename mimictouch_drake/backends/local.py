@@ -4,7 +4,9 @@ its first job), or this process itself for one worker.
 At most one job per worker is in flight, so when a worker process dies (the executor then fails
 every job in flight with BrokenProcessPool) the jobs lost are the ones that were running: they
 are run again in a new set of processes. Leaving the pool on an exception terminates its
-processes instead of waiting for their episodes to end.
+processes instead of waiting for their episodes to end, and so does leaving `results` before its
+last job (a caller that needs no more, as `Collect` once it has its n-th usable demo): the jobs
+still running are stopped, and the pool's next `results` starts new processes.
 """
 
 from __future__ import annotations
@@ -90,30 +92,36 @@ class LocalPool(WorkerPool):
             raise RuntimeError("LocalPool: use it as a context manager (with ... as pool)")
         pending, running = deque(range(len(jobs))), {}  # future -> (index, when sent)
         tries = [0] * len(jobs)
-        while pending or running:
-            while pending and len(running) < self.workers:
-                i = pending.popleft()
-                running[self._executor.submit(_run_job, run, jobs[i])] = (i, time.perf_counter())
-            done, _ = wait(running, return_when=FIRST_COMPLETED)
-            broken = any(isinstance(f.exception(), BrokenProcessPool) for f in done)
-            finished = list(running) if broken else list(done)
-            lost = []
-            for future in finished:
-                i, sent = running.pop(future)
-                error = future.exception()  # after a break every future ends soon
-                if isinstance(error, BrokenProcessPool):
-                    lost.append(i)
-                    continue
-                if error is not None:
-                    raise error
-                result, seconds = future.result()
-                self.timings[i] = (seconds, time.perf_counter() - sent)
-                yield i, result
-            if lost:
-                self._lost(lost, jobs, tries, "a worker process ended abruptly")
+        try:
+            while pending or running:
+                while pending and len(running) < self.workers:
+                    i = pending.popleft()
+                    future = self._executor.submit(_run_job, run, jobs[i])
+                    running[future] = (i, time.perf_counter())
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                broken = any(isinstance(f.exception(), BrokenProcessPool) for f in done)
+                finished = list(running) if broken else list(done)
+                lost = []
+                for future in finished:
+                    i, sent = running.pop(future)
+                    error = future.exception()  # after a break every future ends soon
+                    if isinstance(error, BrokenProcessPool):
+                        lost.append(i)
+                        continue
+                    if error is not None:
+                        raise error
+                    result, seconds = future.result()
+                    self.timings[i] = (seconds, time.perf_counter() - sent)
+                    yield i, result
+                if lost:
+                    self._lost(lost, jobs, tries, "a worker process ended abruptly")
+                    self._stop(terminate=True)
+                    self._executor = self._new_executor()
+                    pending.extendleft(reversed(lost))
+        finally:
+            if running:  # left before the last job, by the caller or an error: stop the rest
                 self._stop(terminate=True)
                 self._executor = self._new_executor()
-                pending.extendleft(reversed(lost))
 
     def _here(self, run: Run, jobs: list) -> Iterator[tuple[int, Any]]:
         """The jobs in this process, in order, at one torch thread as in a worker."""

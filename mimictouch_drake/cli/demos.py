@@ -8,11 +8,16 @@ from mimictouch_drake.cli.common import (add_json_argument, add_scenario_argumen
                                          print_json)
 
 
+PROCESSES_HELP = ("worker processes the demos run in (default: one per core; 1 runs them in this "
+                  "process); the demos and their order are the same whatever the number")
+
+
 def _collect(args) -> int:
     from mimictouch_drake.demos.collect import Collect
 
     report = Collect(args.source, load_scenario(args), scenario_name=args.scenario_name, n=args.n,
-                     seed=args.seed, out=args.out, reset_time=args.reset_time).asdict()
+                     seed=args.seed, out=args.out, reset_time=args.reset_time,
+                     processes=args.processes).asdict()
     print(f"{args.source}: {report['usable']}/{report['n']} usable ({report['successes']} "
           f"successes) in {report['sim_hours'] * 60:.1f} simulated minutes: "
           f"{report['traj_per_hour']:.0f} usable trajectories per hour, usable share "
@@ -26,7 +31,7 @@ def _paper_sets(args) -> int:
 
     sizes = {"representation": args.representation, "library": args.library, "test": args.test}
     reports = CollectPaperSets(load_scenario(args), scenario_name=args.scenario_name, out_dir=args.out_dir,
-                               seed=args.seed, sizes=sizes)
+                               seed=args.seed, sizes=sizes, processes=args.processes)
     for name, r in reports.items():
         print(f"{name}: {r['n']} demos, {r['usable']} usable -> {args.out_dir}/{name}.h5")
     print_json(args, reports)
@@ -83,6 +88,7 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     col.add_argument("--reset_time", type=float, default=None,
                      help="simulated seconds to reset between attempts (for throughput); default: "
                           "the source's, from the paper's Table 1 (demos/collect.py)")
+    col.add_argument("--processes", type=int, help=PROCESSES_HELP)
     add_json_argument(col)
     col.set_defaults(run=_collect)
 
@@ -95,6 +101,7 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     sets.add_argument("--representation", type=int, default=100, help="mixed-quality demos")
     sets.add_argument("--library", type=int, default=20, help="good demos for the library")
     sets.add_argument("--test", type=int, default=10, help="held-out good demos")
+    sets.add_argument("--processes", type=int, help=PROCESSES_HELP)
     add_json_argument(sets)
     sets.set_defaults(run=_paper_sets)
 

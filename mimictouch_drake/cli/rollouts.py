@@ -173,8 +173,8 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     pipe.add_argument("--quick", action="store_true", help="a small version in a few minutes")
     pipe.add_argument("--seed", type=int, default=0, help="seed of the demos, the training and "
                       "the first rollout")
-    pipe.add_argument("--processes", type=int, help="rollout and episode workers (default: one "
-                      "per core, or per CPU of the Ray cluster)")
+    pipe.add_argument("--processes", type=int, help="demo, rollout and episode workers (default: "
+                      "one per core, or per CPU of the Ray cluster)")
     add_backend_arguments(pipe)
     add_json_argument(pipe)
     pipe.set_defaults(run=_pipeline)

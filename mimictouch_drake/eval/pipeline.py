@@ -77,7 +77,8 @@ class PipelineResult:
     skipped: list = field(default_factory=list)
 
 
-def _demos(scenario, scenario_name, out: Path, size: PipelineSize, seed: int, result) -> dict:
+def _demos(scenario, scenario_name, out: Path, size: PipelineSize, seed: int, result,
+           processes: int | None, backend: Backend | None) -> dict:
     from mimictouch_drake.data.dataset import dataset_info
     from mimictouch_drake.demos.collect import CollectPaperSets
 
@@ -93,7 +94,8 @@ def _demos(scenario, scenario_name, out: Path, size: PipelineSize, seed: int, re
     else:
         CollectPaperSets(scenario, scenario_name=scenario_name, out_dir=folder, seed=seed,
                          sizes={"representation": size.representation, "library": size.library,
-                                "test": size.test})
+                                "test": size.test},
+                         processes=processes, backend=backend)
     return {name: dataset_info(f) for name, f in zip(SETS, files)}
 
 
@@ -194,7 +196,7 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quic
         result.stage_times_s[name] = now - clock
         clock = now
 
-    demos = _demos(scenario, scenario_name, out, size, seed, result)
+    demos = _demos(scenario, scenario_name, out, size, seed, result, processes, backend)
     stage("demos")
     encoders_dir = _encoders(out, size, seed)
     stage("encoders")

@@ -41,10 +41,13 @@ def EvaluateShifts(spec: PolicySpec, *, n: int, seed: int,
 
 def HumanDemoLibrary(folder: Path | str, demos: int, *,
                      scenario_file: Path | str = INSERTION_SCENARIOS,
-                     seed: int = 0) -> tuple[Path, Path, Encoders]:
+                     seed: int = 0, processes: int | None = None,
+                     backend: Backend | None = None) -> tuple[Path, Path, Encoders]:
     """(library file, demos file, encoders) in `folder`: the first `demos` successful simulated
     human demos on Default (seeds seed, seed + 1, ...), keyed by random cpu-profile encoders
-    (seed 0), as the paper's library is built from good demos on the nominal hole."""
+    (seed 0), as the paper's library is built from good demos on the nominal hole. The demos
+    run as `Collect` runs them, in `processes` workers of `backend` (default: one worker process
+    per core here); the library is the same whatever the number."""
     from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.demos.collect import Collect
     from mimictouch_drake.learning.encoders import Encoders
@@ -54,7 +57,7 @@ def HumanDemoLibrary(folder: Path | str, demos: int, *,
     nominal = LoadScenario(filename=scenario_file, scenario_name="Default")
     demos_path = folder / "demos.h5"
     Collect("human", nominal, scenario_name="Default", n=demos, seed=seed, out=demos_path,
-            usable_only=True, progress=False)
+            usable_only=True, progress=False, processes=processes, backend=backend)
     _, good, total = read_successful(demos_path)
     if len(good) != demos:
         raise RuntimeError(f"{demos_path}: {len(good)} of {total} usable demos succeeded, "
