@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, LeafSystem
 
 from mimictouch_drake.actions import ACTION_SIZE
 from mimictouch_drake.policies.knn.library import DemoLibrary
@@ -70,23 +70,8 @@ def MakeKnnPolicy(library: DemoLibrary, encoders: Encoders, *, rate: float = 15.
     Inputs `X_WE`, `tactile.image` (ImageRgb8U), `audio.window` (22,050 samples); outputs `action`,
     `neighbor_serials` and the embeddings `y_T` and `y_A` (for a residual policy). Raises ValueError naming both identities when the library was built with
     other encoders."""
-    from mimictouch_drake.systems.audio_encoder import AudioEncoder
-    from mimictouch_drake.systems.tactile_encoder import TactileEncoder
+    from mimictouch_drake.policies.with_encoders import WithEncoders
 
     library.check_encoders(encoders)
-    builder = DiagramBuilder()
-    tactile = builder.AddNamedSystem("tactile_encoder", TactileEncoder(encoders))
-    audio = builder.AddNamedSystem("audio_encoder", AudioEncoder(encoders))
-    knn = builder.AddNamedSystem("knn_policy", KnnPolicy(library, rate=rate))
-    builder.Connect(tactile.GetOutputPort("y_T"), knn.GetInputPort("y_T"))
-    builder.Connect(audio.GetOutputPort("y_A"), knn.GetInputPort("y_A"))
-    builder.ExportInput(knn.GetInputPort("X_WE"), "X_WE")
-    builder.ExportInput(tactile.GetInputPort("tactile.image"), "tactile.image")
-    builder.ExportInput(audio.GetInputPort("audio.window"), "audio.window")
-    builder.ExportOutput(knn.GetOutputPort("action"), "action")
-    builder.ExportOutput(knn.GetOutputPort("neighbor_serials"), "neighbor_serials")
-    builder.ExportOutput(tactile.GetOutputPort("y_T"), "y_T")  # for a residual policy
-    builder.ExportOutput(audio.GetOutputPort("y_A"), "y_A")
-    diagram = builder.Build()
-    diagram.set_name("knn_policy")
-    return diagram
+    return WithEncoders(KnnPolicy(library, rate=rate), encoders, name="knn_policy",
+                        export_embeddings=True)

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, LeafSystem
 
 from mimictouch_drake.actions import ACTION_SIZE
 from mimictouch_drake.policies.mulsa.predictor import MulsaPredictor
@@ -66,22 +66,8 @@ def MakeMulsaPolicy(predictor: MulsaPredictor, encoders: Encoders, *,
     Inputs `X_WE`, `tactile.image` (ImageRgb8U), `audio.window` (22,050 samples); outputs `action`
     and the embeddings `y_T` and `y_A`. Raises ValueError naming both identities when MULSA was
     trained on other encoders' embeddings."""
-    from mimictouch_drake.systems.audio_encoder import AudioEncoder
-    from mimictouch_drake.systems.tactile_encoder import TactileEncoder
+    from mimictouch_drake.policies.with_encoders import WithEncoders
 
     predictor.check_encoders(encoders)
-    builder = DiagramBuilder()
-    tactile = builder.AddNamedSystem("tactile_encoder", TactileEncoder(encoders))
-    audio = builder.AddNamedSystem("audio_encoder", AudioEncoder(encoders))
-    mulsa = builder.AddNamedSystem("mulsa_policy", MulsaPolicy(predictor, rate=rate))
-    builder.Connect(tactile.GetOutputPort("y_T"), mulsa.GetInputPort("y_T"))
-    builder.Connect(audio.GetOutputPort("y_A"), mulsa.GetInputPort("y_A"))
-    builder.ExportInput(mulsa.GetInputPort("X_WE"), "X_WE")
-    builder.ExportInput(tactile.GetInputPort("tactile.image"), "tactile.image")
-    builder.ExportInput(audio.GetInputPort("audio.window"), "audio.window")
-    builder.ExportOutput(mulsa.GetOutputPort("action"), "action")
-    builder.ExportOutput(tactile.GetOutputPort("y_T"), "y_T")
-    builder.ExportOutput(audio.GetOutputPort("y_A"), "y_A")
-    diagram = builder.Build()
-    diagram.set_name("mulsa_policy")
-    return diagram
+    return WithEncoders(MulsaPolicy(predictor, rate=rate), encoders, name="mulsa_policy",
+                        export_embeddings=True)

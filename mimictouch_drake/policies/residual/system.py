@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Context, Diagram, LeafSystem
 
 from mimictouch_drake.actions import ACTION_SIZE
 from mimictouch_drake.policies.residual.actor import RESIDUAL_LIMITS, ResidualActor, ScaleResidual
@@ -148,22 +148,7 @@ def MakeResidualWithEncoders(residual: ResidualPolicy, encoders: Encoders) -> Di
     """The residual policy with its own tactile and audio encoders, for a base policy that has
     none (the scripted insertion): inputs X_WE, tactile.image, audio.window, offline_action (and
     residual.command); outputs residual_action, observation."""
-    from mimictouch_drake.systems.audio_encoder import AudioEncoder
-    from mimictouch_drake.systems.tactile_encoder import TactileEncoder
+    from mimictouch_drake.policies.with_encoders import WithEncoders
 
-    builder = DiagramBuilder()
-    tactile = builder.AddNamedSystem("tactile_encoder", TactileEncoder(encoders))
-    audio = builder.AddNamedSystem("audio_encoder", AudioEncoder(encoders))
-    builder.AddNamedSystem("residual_policy", residual)
-    builder.Connect(tactile.GetOutputPort("y_T"), residual.GetInputPort("y_T"))
-    builder.Connect(audio.GetOutputPort("y_A"), residual.GetInputPort("y_A"))
-    for name in ("X_WE", "offline_action") + ((COMMAND_PORT,) if residual.HasInputPort(
-            COMMAND_PORT) else ()):
-        builder.ExportInput(residual.GetInputPort(name), name)
-    builder.ExportInput(tactile.GetInputPort("tactile.image"), "tactile.image")
-    builder.ExportInput(audio.GetInputPort("audio.window"), "audio.window")
-    builder.ExportOutput(residual.GetOutputPort("residual_action"), "residual_action")
-    builder.ExportOutput(residual.GetOutputPort("observation"), "observation")
-    diagram = builder.Build()
-    diagram.set_name("residual")
-    return diagram
+    residual.set_name("residual_policy")
+    return WithEncoders(residual, encoders, name="residual", export_embeddings=False)
