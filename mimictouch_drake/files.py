@@ -68,3 +68,23 @@ def CheckFormat(path: Path | str, format_found: object, version_found: object, *
         raise error(f"{path}: schema_version: expected {' or '.join(map(str, versions))}, got "
                     f"{version_found!r}")
     return version_found
+
+
+def ConfigDifferences(saved: dict, wanted: dict, *, width: int = 60) -> list[str]:
+    """What differs between a run's saved configuration and the one asked for, one
+    "key: saved X, asked for Y" per leaf (nested dicts flattened to dotted keys; tuples compare
+    as the lists a JSON file gives back; a value over `width` characters is cut)."""
+    def flat(d: dict, prefix: str = "") -> dict:
+        out = {}
+        for k, v in d.items():
+            out.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k: v})
+        return out
+
+    def shown(v: object) -> str:
+        s = repr(v)
+        return s if len(s) <= width else s[:width - 3] + "..."
+
+    ready = (lambda d: flat(json.loads(json.dumps(d, default=str))))
+    saved, wanted = ready(saved), ready(wanted)
+    return [f"{k}: saved {shown(saved.get(k))}, asked for {shown(wanted.get(k))}"
+            for k in sorted(set(saved) | set(wanted)) if saved.get(k) != wanted.get(k)]

@@ -219,7 +219,7 @@ def test_train_residual_checkpoints_resumes_as_an_unbroken_run_and_refuses_other
         assert not all(torch.equal(chosen[k], a[k]) for k in a)
     assert _train(broken, 3, "--batch_size", "16") == 1
     err = capsys.readouterr().err
-    assert "training.batch_size: checkpoint 8, now 16" in err
+    assert "training.batch_size: saved 8, asked for 16" in err
 
     out_csv = tmp_path / "rollouts.csv"
     assert main(["evaluate", "--policy", "residual", "--residual", str(broken / "residual_last.pt"),

@@ -35,7 +35,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mimictouch_drake.files import CheckFormat, SaveTorchAtomically, WriteAtomically
+from mimictouch_drake.files import (CheckFormat, ConfigDifferences, SaveTorchAtomically,
+                                    WriteAtomically)
 from mimictouch_drake.learning.byol import resolve_device
 from mimictouch_drake.learning.mulsa import ACTION_SIZE, INPUTS, MulsaNet
 from mimictouch_drake.learning.mulsa_config import MulsaConfig
@@ -131,15 +132,7 @@ def load_mulsa_checkpoint(path: Path) -> dict:
 
 
 def _check_config(path: Path, saved: dict, wanted: dict) -> None:
-    def flat(d, prefix=""):
-        out = {}
-        for k, v in d.items():
-            out.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k: v})
-        return out
-
-    saved, wanted = flat(_json_ready(saved)), flat(_json_ready(wanted))
-    diffs = [f"{k}: saved {saved.get(k)!r}, asked for {wanted.get(k)!r}"
-             for k in sorted(set(saved) | set(wanted)) if saved.get(k) != wanted.get(k)]
+    diffs = ConfigDifferences(saved, wanted)
     if diffs:
         raise MulsaCheckpointError(f"{path}: the run in this folder has another configuration ("
                                    + "; ".join(diffs[:4]) + "); use another --out, or the same "

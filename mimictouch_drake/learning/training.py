@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Callable, Iterable, Optional, Union
 import numpy as np
 import torch
 
-from mimictouch_drake.files import SaveTorchAtomically, WriteAtomically
+from mimictouch_drake.files import ConfigDifferences, SaveTorchAtomically, WriteAtomically
 from mimictouch_drake.learning.byol import BYOL, TactileAugment, resize_square, to_float_images
 from mimictouch_drake.learning.byol_a import (BYOLA, AudioAugment, SpectrogramStats,
                                               log_mel_spectrogram)
@@ -144,16 +144,7 @@ def load_checkpoint(path: Path) -> dict:
 
 
 def _check_config(path: Path, saved: dict, wanted: dict) -> None:
-    wanted = _json_ready(wanted)
-    saved = _json_ready(saved)
-    diffs = []
-    for key in sorted(set(saved) | set(wanted)):
-        if isinstance(wanted.get(key), dict) and isinstance(saved.get(key), dict):
-            diffs += [f"{key}.{k}: saved {saved[key].get(k)!r}, asked for {wanted[key].get(k)!r}"
-                      for k in sorted(set(saved[key]) | set(wanted[key]))
-                      if saved[key].get(k) != wanted[key].get(k)]
-        elif saved.get(key) != wanted.get(key):
-            diffs.append(f"{key}: saved {saved.get(key)!r}, asked for {wanted.get(key)!r}")
+    diffs = ConfigDifferences(saved, wanted)
     if diffs:
         raise CheckpointError(f"{path}: the run in this folder has another configuration ("
                               + "; ".join(diffs[:4]) + "); use another --out, or the same settings "

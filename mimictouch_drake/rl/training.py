@@ -29,7 +29,6 @@ from __future__ import annotations
 import copy
 import csv
 import io
-import json
 import math
 import random
 import time
@@ -41,7 +40,7 @@ import numpy as np
 import torch
 
 from mimictouch_drake.statistics import WilsonInterval
-from mimictouch_drake.files import SaveTorchAtomically, WriteAtomically
+from mimictouch_drake.files import ConfigDifferences, SaveTorchAtomically, WriteAtomically
 
 if TYPE_CHECKING:
     from mimictouch_drake.backends.backend import Backend
@@ -331,15 +330,10 @@ def _settings(*, scenario_yaml: str, library: str | None, encoders_identity: str
 
 
 def _check_settings(path: Path, saved: dict, now: dict) -> None:
-    differ = [k for k in sorted(set(saved) | set(now)) if saved.get(k) != now.get(k)]
-    if differ:
-        def short(v):
-            s = json.dumps(v, default=str)
-            return s if len(s) <= 60 else s[:57] + "..."
-        detail = "; ".join(f"{k}: checkpoint {short(saved.get(k))}, now {short(now.get(k))}"
-                           for k in differ)
-        raise ValueError(f"{path}: made with other settings ({detail}); use another --out or "
-                         "the same settings")
+    diffs = ConfigDifferences(saved, now)
+    if diffs:
+        raise ValueError(f"{path}: made with other settings ({'; '.join(diffs)}); use another "
+                         "--out or the same settings")
 
 
 def _rng_state() -> dict:
