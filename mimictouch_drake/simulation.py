@@ -187,8 +187,12 @@ class InsertionEpisode:
         start = time.perf_counter()
         self.simulator.Initialize()
         outcome = self.outcome()
+        step = 0
         while self.context.get_time() < t_end - 1e-9:
-            self.simulator.AdvanceTo(min(self.context.get_time() + period, t_end))
+            # to k periods, not the time plus a period: the sum drifts off the policy's event
+            # times (after 34 steps at 15 Hz it passes one, so a period held two ticks)
+            step += 1
+            self.simulator.AdvanceTo(min(step * period, t_end))
             if on_step is not None:
                 on_step()
             outcome = self.outcome()

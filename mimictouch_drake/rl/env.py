@@ -150,8 +150,8 @@ class ResidualEnv(gymnasium.Env):
         a_r = ScaleResidual(u)
         kl = self._kl(stored, a_o, a_r)
         self._command.FixValue(context, u)
-        self.simulator.AdvanceTo(context.get_time() + self._period)
         self._steps += 1
+        self.simulator.AdvanceTo(self._steps * self._period)  # one tick a step (no drift)
         outcome = self.episode.outcome()
         plant_context = self.plant.GetMyContextFromRoot(context)
         p_WB = self._frame_B.CalcPoseInWorld(plant_context).translation()

@@ -70,8 +70,10 @@ class HumanDemoEpisode:
         t_done = None
         p_prev = None
         outcome = None
+        step = 0
         while context.get_time() < c.duration - 1e-9:
-            self.simulator.AdvanceTo(min(context.get_time() + period, c.duration))
+            step += 1  # k periods, not the time plus a period (the sum drifts off the ticks)
+            self.simulator.AdvanceTo(min(step * period, c.duration))
             t = context.get_time()
             p_WB = frame_B.CalcPoseInWorld(plant_context).translation()
             v = 0.0 if p_prev is None else np.linalg.norm((p_WB - p_prev)[:2]) / period
