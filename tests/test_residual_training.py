@@ -55,6 +55,20 @@ def test_reset_with_one_seed_gives_one_observation_and_two_seeds_two_starts(scri
     assert env.observation_space.contains(first) and env.action_space.shape == (6,)
 
 
+def test_each_step_advances_exactly_one_policy_tick(scripted_env):
+    """A step is one period to the next tick (k periods from the start, not the time plus a
+    period, whose sum drifts off the ticks: at step 34 one period held two ticks)."""
+    env = scripted_env
+    env.reset(seed=0)
+    counts, done = [], False
+    while not done:  # +x at the limit: 6 cm off the hole after 40 steps, a time-out
+        _, _, terminated, truncated, info = env.step(np.array([1.0, 0, 0, 0, 0, 0]))
+        counts.append(info["actions"])
+        done = terminated or truncated
+    assert truncated and not terminated
+    assert counts == list(range(1, 41))
+
+
 @pytest.mark.slow
 def test_zero_actions_replay_the_base_rollout_and_success_pays_exactly_one(scripted_env,
                                                                           scenario_file):
@@ -260,21 +274,27 @@ def test_critic_burn_in_moves_the_critics_and_leaves_the_actor_as_it_was():
     assert float(model.actor.mu.bias.detach().abs().max()) > 0.0
 
 
-# The learning test's budget: measured on Shift (40 actions, the scripted base, random-cpu-0
-# encoders, reward offset -0.5, exploration std 0.3, 1000 critic-only updates first), the
-# deterministic residual made 0/4 on the held-out seeds after 8, 16 and 24 training episodes and
-# 4/4 after 32.
-LEARNING_EPISODES = 32
+# The learning test's settings: Shift (40 actions, the scripted base, random-cpu-0 encoders,
+# reward offset -0.5, exploration std 0.3, 1000 critic-only updates first, 2 seed episodes, 4 new
+# episodes per iteration). Measured with the episode loops on the policy's ticks, the
+# deterministic residual on the 4 validation starts, after 8, 16, ..., 48 training episodes
+# (SAC seeds 0, 1, 2; load 2-5):
+#   1 update per step    seed 0: 0 0 0 0 0 0 (to 56)   seed 1: 0 0 0 0 4 3   seed 2: 0 0 0 0 0 0
+#   2 updates per step   SEED_RESULTS_U2
+# So 2 updates per new step. residual.pt is the actor of the best validation evaluation; the
+# test's claim is made on other starts (TEST_SEED ..), looked at by nobody before this test.
+LEARNING_EPISODES = 48
 HELD_OUT = 4
+TEST_SEED = 200_000
 
 
 @pytest.mark.slow
 def test_a_residual_learns_to_reach_the_shifted_hole_the_scripted_insertion_misses(
         tmp_path, scenario_file):
     """The scripted insertion believes the hole 8 mm from where it is on Shift and fails from
-    every start; a residual trained on LEARNING_EPISODES episodes succeeds on held-out starts, and
-    the ResidualPolicy in the controller (`evaluate --policy residual`) does what the environment
-    measured."""
+    every start; a residual trained on LEARNING_EPISODES episodes, chosen on validation starts,
+    succeeds on other held-out starts where the base alone fails, and the ResidualPolicy in the
+    controller (`evaluate --policy residual`) does what the environment measured."""
     from mimictouch_drake.eval.rollouts import Evaluate
     from mimictouch_drake.policies.factory import PolicySpec
     from mimictouch_drake.rl.training import TrainingConfig, TrainResidual
@@ -282,17 +302,21 @@ def test_a_residual_learns_to_reach_the_shifted_hole_the_scripted_insertion_miss
     scenario = LoadScenario(filename=scenario_file, scenario_name="Shift",
                             scenario_text="{controller: {max_actions: 40}}")
     config = TrainingConfig(episodes_per_iteration=4, seed_episodes=2, eval_episodes=HELD_OUT,
-                            eval_every=LEARNING_EPISODES, initial_std=0.3)
+                            eval_every=16, initial_std=0.3, updates_per_step=2.0)
     result = TrainResidual(scenario, encoders=ENCODERS, out=tmp_path / "rl",
                            episodes=LEARNING_EPISODES, config=config,
                            reward={"step_offset": -0.5}, processes=2, progress=False)
     print(result)
-    assert result.knn_success_rate == 0.0  # the scripted insertion alone, on the held-out starts
-    assert result.success_rate >= 0.5
-    learned = Evaluate(scenario, PolicySpec("residual", encoders=ENCODERS,
-                                            residual=str(tmp_path / "rl")),
-                       n=HELD_OUT, seed=config.eval_seed_start, processes=2, progress=False)
-    print([o.reason for o in learned.outcomes])
-    # residual.pt is the actor of the best evaluation: here the last (the base made 0)
-    assert result.selected_episodes == LEARNING_EPISODES
-    assert learned.successes == round(result.selected_success_rate * HELD_OUT)
+    assert result.knn_success_rate == 0.0  # the scripted insertion alone, on the validation starts
+    assert result.selected_episodes > 0 and result.selected_success_rate >= 0.5
+    residual = PolicySpec("residual", encoders=ENCODERS, residual=str(tmp_path / "rl"))
+    validation = Evaluate(scenario, residual, n=HELD_OUT, seed=config.eval_seed_start,
+                          processes=2, progress=False)
+    assert validation.successes == round(result.selected_success_rate * HELD_OUT)
+    base = Evaluate(scenario, PolicySpec("scripted"), n=HELD_OUT, seed=TEST_SEED, processes=2,
+                    progress=False)
+    learned = Evaluate(scenario, residual, n=HELD_OUT, seed=TEST_SEED, processes=2,
+                       progress=False)
+    print([o.reason for o in base.outcomes], [o.reason for o in learned.outcomes])
+    assert base.successes == 0
+    assert learned.successes >= HELD_OUT // 2

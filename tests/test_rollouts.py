@@ -313,3 +313,21 @@ def test_a_run_is_the_files_its_policy_reads_not_what_lies_beside_them(tmp_path,
     second = _RunIdentity(scenario, spec)
     touch(library)
     assert _RunIdentity(scenario, spec) != second
+
+
+def test_each_period_of_a_rollout_holds_exactly_one_policy_tick(scenario_file):
+    """`InsertionEpisode.run` advances to k policy periods: the sum of k periods of 1/15 s drifts
+    off the policy's event times (at step 34 it passed one, so that period held two ticks and a
+    later one none), which a count of the controller's actions after each period shows."""
+    from mimictouch_drake.policies.factory import MakePolicy
+    from mimictouch_drake.scenario import RolloutScenario
+    from mimictouch_drake.simulation import InsertionEpisode
+
+    # Shift: the scripted insertion misses the hole, so the rollout runs to max_actions
+    scenario = RolloutScenario(LoadScenario(filename=scenario_file, scenario_name="Shift",
+                                            scenario_text="{controller: {max_actions: 90}}"), 0)
+    episode = InsertionEpisode(scenario, policy=MakePolicy(PolicySpec("scripted"), scenario))
+    counts = []
+    result = episode.run(on_step=lambda: counts.append(episode.outcome().actions))
+    assert not result.outcome.success
+    assert counts == list(range(1, 92))  # the tick at t = 0 acts first; max_actions + 1 periods
