@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
-from mimictouch_drake.eval.pipeline import PipelineReport, PipelineResult, RunPipeline
+from mimictouch_drake.eval.pipeline import (PipelineReport, PipelineResult, RunPipeline,
+                                            _retrieval)
 from mimictouch_drake.scenario import LoadScenario
 
 
@@ -16,6 +19,21 @@ def test_a_partly_collected_demo_folder_is_an_error_naming_the_files(tmp_path, s
         RunPipeline(scenario, scenario_name="Default", out=tmp_path, quick=True)
 
 
+def test_a_stored_retrieval_report_is_reused_only_for_the_same_encoders(tmp_path):
+    """The stage reads its file back without evaluating (there are no demos here to evaluate),
+    and refuses a file written for other encoders, naming it."""
+    from types import SimpleNamespace
+
+    stored = {"encoders": "ab" * 32, "random_encoders": "random-cpu-0", "tactile_accuracy": 0.5}
+    (tmp_path / "encoder_retrieval.json").write_text(json.dumps(stored))
+    trained, random = SimpleNamespace(identity="ab" * 32), SimpleNamespace(identity="random-cpu-0")
+    result = PipelineResult()
+    assert _retrieval(tmp_path, trained, random, result) == stored
+    assert result.skipped == ["encoder_retrieval"]
+    with pytest.raises(ValueError, match=r"encoder_retrieval.json.*'cd.*remove it"):
+        _retrieval(tmp_path, SimpleNamespace(identity="cd" * 32), random, PipelineResult())
+
+
 def test_the_report_states_every_stage_side_by_side_and_links_the_pictures():
     info = {"trajectories": 3, "samples": 180, "by_outcome": {"success": 3}}
 
@@ -23,8 +41,17 @@ def test_the_report_states_every_stage_side_by_side_and_links_the_pictures():
         return {"successes": k, "n": n, "success_rate": k / n, "ci_low": 0.15, "ci_high": 0.85,
                 "wall_time_s": 30.0}
 
+    def scores(accuracy, balanced):
+        return {"accuracy": accuracy, "balanced_accuracy": balanced}
+
+    retrieval = {"encoders": "ab" * 32, "random_encoders": "random-cpu-0", "profile": "cpu",
+                 "k": 1, "distance": "L2", "trajectories": 2, "held_out_trajectories": [1],
+                 "held_out_samples": 57, "majority_phase": "sliding", "majority_accuracy": 0.4,
+                 "details": {"tactile": scores(0.912, 0.8), "random_tactile": scores(0.5, 0.25),
+                             "audio": scores(0.75, 0.6), "random_audio": scores(0.625, 0.3125)}}
     result = PipelineResult(
-        numbers={"scenario": "Default", "quick": True,
+        numbers={"scenario": "Default", "quick": True, "encoder_retrieval": retrieval,
+                 "library_random": {"keys": 170, "k": 8, "encoders": "random-cpu-0"},
                  "demos": {"representation": info, "library": info, "test": info},
                  "library": {"keys": 180, "trajectories": 3, "k": 5, "encoders": "ab" * 32},
                  "offline_mse": 0.0421, "picture": "diagram.svg",
@@ -32,12 +59,14 @@ def test_the_report_states_every_stage_side_by_side_and_links_the_pictures():
                                   "success_rate": 0.7, "ci_low": 0.4, "ci_high": 0.89,
                                   "knn_success_rate": 0.3, "selected_episodes": 30,
                                   "selected_success_rate": 0.8, "curve": "rl/learning_curve.png"},
-                 "rollouts": {"openloop": summary(0), "knn": summary(2), "residual": summary(3)},
+                 "rollouts": {"openloop": summary(0), "knn": summary(2), "knn_random": summary(1),
+                              "residual": summary(3)},
                  "shifts": {"openloop": {"+x": summary(0, 1), "-y": summary(1, 1)},
                             "knn": {"+x": summary(1, 1), "-y": summary(0, 1)},
+                            "knn_random": {"+x": summary(0, 1), "-y": summary(0, 1)},
                             "residual": {"+x": summary(1, 1), "-y": summary(1, 1)}},
-                 "residual_vs_knn_p": 0.5, "residual_magnitude": {"translation_m": 0.00123,
-                                                                  "rotation_rad": 0.0349}},
+                 "residual_vs_knn_p": 0.5, "knn_vs_random_p": 0.25,
+                 "residual_magnitude": {"translation_m": 0.00123, "rotation_rad": 0.0349}},
         stage_times_s={"demos": 61.0, "encoders": 120.0}, skipped=["demos"])
     text = PipelineReport(result)
     assert "(quick)" in text and "0.0421" in text and "k = 5" in text
@@ -48,6 +77,14 @@ def test_the_report_states_every_stage_side_by_side_and_links_the_pictures():
     assert "| kNN policy (T+A+pose) | 2/4 (50%, 15-85%) | 1/1 (100%, 15-85%) | 0/1 (0%" in text
     assert "| open-loop replay | 0/4 (0%, 15-85%) |" in text
     assert "| kNN + residual SAC (MimicTouch) | 3/4 (75%" in text
+    assert "| kNN policy, random encoders | 1/4 (25%, 15-85%) | 0/1 (0%, 15-85%) | 0/1 (0%" in text
+    assert "| Encoders: trained vs random | trained | random |" in text
+    assert "| touch: contact-phase retrieval | 91.2% (80.0%) | 50.0% (25.0%) |" in text
+    assert "| sound: contact-phase retrieval | 75.0% (60.0%) | 62.5% (31.2%) |" in text
+    assert "| kNN policy in closed loop on `Default` | 2/4 (50%, 15-85%) | 1/4 (25%" in text
+    assert "against random ones on `Default`: Fisher's exact p = 0.25 (one-sided)" in text
+    assert "`random-cpu-0`" in text and "1 of 2 trajectories (57 samples) held out" in text
+    assert "(sliding) scores 40.0%" in text and "170 keys, k = 8" in text
     assert "Fisher's exact p = 0.5 (one-sided)" in text and "1.23 mm, 2.00 degrees" in text
     assert "demos 61, encoders 120" in text and "reused from an earlier run: demos" in text
     assert "](diagram.svg)" in text and "](rl/learning_curve.png)" in text
@@ -59,10 +96,10 @@ def test_the_quick_pipeline_runs_and_every_number_in_its_report_comes_from_the_f
     report.md is recomputed from the files beside it (datasets, library, encoders, rollout CSVs):
     a report that said something its files do not would fail here."""
     import csv
-    import json
 
     from mimictouch_drake.cli import main
-    from mimictouch_drake.data.dataset import dataset_info, read_successful
+    from mimictouch_drake.data.dataset import dataset_info, read_dataset, read_successful
+    from mimictouch_drake.eval.encoder_eval import evaluate_encoders
     from mimictouch_drake.eval.offline import offline_mse
     from mimictouch_drake.eval.rollouts import ReadOutcomesCsv, WilsonInterval
     from mimictouch_drake.policies.factory import LoadEncoders
@@ -85,7 +122,7 @@ def test_the_quick_pipeline_runs_and_every_number_in_its_report_comes_from_the_f
     mse = offline_mse(library, read_successful(out / "demos" / "test.h5")[1], encoders,
                       seed=0)["library"]
     assert f"| offline MSE (noisy test set) | {mse:.4f} |" in report
-    from mimictouch_drake.eval.pipeline import POLICIES, SuccessCell
+    from mimictouch_drake.eval.pipeline import POLICIES, RetrievalCell, SuccessCell
     from mimictouch_drake.statistics import FisherExactP
     from mimictouch_drake.world import SHIFT_SCENARIOS
 
@@ -107,6 +144,29 @@ def test_the_quick_pipeline_runs_and_every_number_in_its_report_comes_from_the_f
         assert f"| {label} | " + " | ".join(cells) + " |" in report
     k = {name: sum(o.success for o in outcomes) for name, outcomes in default.items()}
     assert f"Fisher's exact p = {FisherExactP(k['residual'], 4, k['knn'], 4):.3g}" in report
+    trained, random = (cell(out / f"rollouts_{name}.csv", range(4))[0]
+                       for name in ("knn", "knn_random"))
+    assert f"| kNN policy in closed loop on `Default` | {trained} | {random} |" in report
+    assert (f"against random ones on `Default`: Fisher's exact p = "
+            f"{FisherExactP(k['knn'], 4, k['knn_random'], 4):.3g} (one-sided)") in report
+    # trained against random encoders: the random-encoder library and the retrieval, redone
+    random_encoders = LoadEncoders("random-cpu-0")
+    random_library = DemoLibrary.load(out / "library_random.npz", encoders=random_encoders)
+    assert random_library.num_trajectories == library.num_trajectories
+    assert f"{len(random_library)} keys, k = {random_library.k}." in report
+    retrieval = evaluate_encoders(read_dataset(out / "demos" / "test.h5", load_raw=False),
+                                  encoders, random_encoders).report
+    assert json.loads((out / "encoder_retrieval.json").read_text()) == retrieval == \
+        numbers["encoder_retrieval"]
+    for modality, feature in (("touch", "tactile"), ("sound", "audio")):
+        d = retrieval["details"]
+        assert (f"| {modality}: contact-phase retrieval | {RetrievalCell(d[feature])} | "
+                f"{RetrievalCell(d['random_' + feature])} |") in report
+    assert (f"{len(retrieval['held_out_trajectories'])} of "
+            f"{numbers['demos']['test']['trajectories']} trajectories "
+            f"({retrieval['held_out_samples']} samples) held out") in report
+    assert (f"most common phase ({retrieval['majority_phase']}) scores "
+            f"{100 * retrieval['majority_accuracy']:.1f}%") in report
     # the residual's own magnitudes are in its CSV, and the kNN's rollouts have none
     assert all(o.residual_translation_m == 0.0 for o in default["knn"])
     # the residual stage: its checkpoint and curve, and the report's line from them
@@ -130,4 +190,4 @@ def test_the_quick_pipeline_runs_and_every_number_in_its_report_comes_from_the_f
     again = (out / "report.md").read_text()
     assert [line for line in again.splitlines() if line.startswith("|")] == [
         line for line in report.splitlines() if line.startswith("|")]
-    assert "reused from an earlier run: demos, library" in again
+    assert "reused from an earlier run: demos, encoder_retrieval, library, library_random" in again

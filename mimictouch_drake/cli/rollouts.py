@@ -123,6 +123,10 @@ def _pipeline(args) -> int:
     print_json(args, {"offline_mse": n["offline_mse"], **n["rollouts"], "shifts": n["shifts"],
                       "residual_sac": n["residual_sac"],
                       "residual_vs_knn_p": n["residual_vs_knn_p"],
+                      "knn_vs_random_p": n["knn_vs_random_p"],
+                      "encoder_retrieval": {f: n["encoder_retrieval"]["details"][f] for f in
+                                            ("tactile", "random_tactile", "audio",
+                                             "random_audio")},
                       "stage_times_s": result.stage_times_s, "wall_time_s": wall})
     return 0
 
@@ -163,8 +167,10 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
 
     pipe = commands.add_parser(
         "pipeline", help="the pipeline on a scenario: collect human demos, train the encoders "
-                         "(cpu profile), build the library, train the residual with SAC, "
-                         "evaluate open-loop replay, kNN and kNN + residual in closed loop on "
+                         "(cpu profile) and measure their contact-phase retrieval against "
+                         "random encoders, build the library (and one keyed by the random "
+                         "encoders), train the residual with SAC, evaluate open-loop replay, "
+                         "kNN, kNN with random encoders and kNN + residual in closed loop on "
                          "the scenario and zero-shot on the four Shift directions, write a "
                          "report")
     add_scenario_arguments(pipe)

@@ -1,4 +1,5 @@
-"""The pipeline so far, on one scenario: human demonstrations -> encoders -> library -> closed loop.
+"""The pipeline so far, on one scenario: human demonstrations -> encoders -> library -> closed loop,
+with randomly initialized encoders of the same profile beside the trained ones.
 
 Stages, each writing into one folder and skipped when its output is already there (so an
 interrupted run resumes where it stopped):
@@ -7,15 +8,21 @@ interrupted run resumes where it stopped):
    representation learning, good ones for the library, held-out good ones for testing;
 2. `encoders/`: the tactile (BYOL) and audio (BYOL-A) encoders trained on the representation set
    (resumed from their checkpoint);
-3. `library.npz`: the kNN demonstration library of the library set;
-4. the offline MSE on the noisy test set (`eval/offline.py`);
-5. `rl/`: the residual policy trained online with SAC on top of the frozen kNN policy
+3. `encoder_retrieval.json`: contact-phase retrieval on the held-out test demos
+   (`eval/encoder_eval.evaluate_encoders`) by the trained encoders and by random ones of the same
+   profile (seed `RANDOM_ENCODERS_SEED`), for touch and for sound;
+4. `library.npz`: the kNN demonstration library of the library set, and `library_random.npz`: the
+   same demos keyed by the random encoders;
+5. the offline MSE on the noisy test set (`eval/offline.py`);
+6. `rl/`: the residual policy trained online with SAC on top of the frozen kNN policy
    (`rl.training.TrainResidual`: checkpoint, residual.pt, learning curve; resumed);
-6. closed-loop rollouts from the same seeds of open-loop replay of the first library demo (the
-   paper's baseline), the kNN policy and kNN + residual (MimicTouch), on the scenario itself
-   (`rollouts_<policy>.csv`) and zero-shot on the paper's four Shift directions
-   (`rollouts_<policy>_shift<direction>.csv`), each resumed from its CSV;
-7. `report.md`: the numbers side by side, the learning curve and the diagram's picture.
+7. closed-loop rollouts from the same seeds of open-loop replay of the first library demo (the
+   paper's baseline), the kNN policy, the kNN policy of the random-encoder library and kNN +
+   residual (MimicTouch), on the scenario itself (`rollouts_<policy>.csv`) and zero-shot on the
+   paper's four Shift directions (`rollouts_<policy>_shift<direction>.csv`), each resumed from its
+   CSV;
+8. `report.md`: the numbers side by side, trained against random encoders, the learning curve and
+   the diagram's picture.
 """
 
 from __future__ import annotations
@@ -67,7 +74,11 @@ QUICK = PipelineSize(representation=4, library=4, test=2, epochs=1, rollouts=4, 
                                   "eval_episodes": 2, "eval_every": 2, "batch_size": 64,
                                   "initial_std": 0.3, "critic_burn_in_updates": 100})
 POLICIES = {"openloop": "open-loop replay", "knn": "kNN policy (T+A+pose)",
+            "knn_random": "kNN policy, random encoders",
             "residual": "kNN + residual SAC (MimicTouch)"}
+# The untrained baseline: randomly initialized encoders of the trained ones' profile, seed 0
+# (`policies.factory.LoadEncoders` names them so).
+RANDOM_ENCODERS_SEED = 0
 
 
 @dataclass
@@ -110,20 +121,44 @@ def _encoders(out: Path, size: PipelineSize, seed: int) -> str:
     return str(folder)
 
 
-def _library(out: Path, encoders_dir: str, result):
+def _retrieval(out: Path, encoders, random_encoders, result) -> dict:
+    """`evaluate_encoders`' report on the test demos (its defaults: 1-NN, 30% of the trajectories
+    held out, split seed 0), written to encoder_retrieval.json; read back when it is there."""
+    from mimictouch_drake.data.dataset import read_dataset
+    from mimictouch_drake.eval.encoder_eval import evaluate_encoders
+    from mimictouch_drake.files import ReadJsonObject
+
+    path = out / "encoder_retrieval.json"
+    if path.exists():
+        result.skipped.append("encoder_retrieval")
+        report = ReadJsonObject(path, what="the encoder retrieval stage's report")
+        found = (report.get("encoders"), report.get("random_encoders"))
+        if found != (encoders.identity, random_encoders.identity):
+            raise ValueError(f"{path}: evaluates encoders {found}, not this run's "
+                             f"{(encoders.identity, random_encoders.identity)}; remove it to "
+                             "evaluate them again")
+        return report
+    test = out / "demos" / "test.h5"
+    report = evaluate_encoders(read_dataset(test, load_raw=False), encoders, random_encoders,
+                               where=str(test)).report
+    WriteAtomically(path, json.dumps(report, indent=1).encode())
+    return report
+
+
+def _library(out: Path, name: str, encoders, result):
+    """The library `name`.npz of the library demos keyed by `encoders` (built, or loaded when
+    it is there)."""
     from mimictouch_drake.data.dataset import read_successful
-    from mimictouch_drake.policies.factory import LoadEncoders
     from mimictouch_drake.policies.knn.library import DemoLibrary
 
-    path = out / "library.npz"
-    encoders = LoadEncoders(encoders_dir)
+    path = out / f"{name}.npz"
     if path.exists():
-        result.skipped.append("library")
-        return DemoLibrary.load(path, encoders=encoders), encoders, path
+        result.skipped.append(name)
+        return DemoLibrary.load(path, encoders=encoders), path
     _, good, _ = read_successful(out / "demos" / "library.h5")
     library = DemoLibrary.build(good, encoders, progress=True)
     library.save(path)
-    return library, encoders, path
+    return library, path
 
 
 def _residual(scenario, scenario_name: str, out: Path, library_path: Path, encoders_dir: str,
@@ -181,7 +216,7 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quic
     from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.eval.offline import offline_mse
     from mimictouch_drake.eval.rollouts import EvaluateSettings
-    from mimictouch_drake.policies.factory import PolicySpec
+    from mimictouch_drake.policies.factory import LoadEncoders, PolicySpec
     from mimictouch_drake.statistics import FisherExactP
 
     size = QUICK if quick else FULL
@@ -200,8 +235,16 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quic
     stage("demos")
     encoders_dir = _encoders(out, size, seed)
     stage("encoders")
-    library, encoders, library_path = _library(out, encoders_dir, result)
+    encoders = LoadEncoders(encoders_dir)
+    random_name = f"random-{encoders.profile}-{RANDOM_ENCODERS_SEED}"
+    random_encoders = LoadEncoders(random_name)
+    retrieval = _retrieval(out, encoders, random_encoders, result)
+    stage("encoder_retrieval")
+    library, library_path = _library(out, "library", encoders, result)
     stage("library")
+    random_library, random_library_path = _library(out, "library_random", random_encoders,
+                                                   result)
+    stage("library_random")
     mse = offline_mse(library, read_successful(out / "demos" / "test.h5")[1], encoders,
                       seed=seed)["library"]
     stage("offline_mse")
@@ -210,6 +253,8 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quic
     stage("residual_sac")
     specs = {"openloop": PolicySpec("openloop", demo=str(out / "demos" / "library.h5")),
              "knn": PolicySpec("knn", library=str(library_path), encoders=encoders_dir),
+             "knn_random": PolicySpec("knn", library=str(random_library_path),
+                                      encoders=random_name),
              "residual": PolicySpec("residual", residual=str(out / "rl"),
                                     library=str(library_path), encoders=encoders_dir)}
     settings = {"": scenario, **{d: LoadScenario(filename=scenario_file,
@@ -233,13 +278,18 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quic
         "scenario": scenario_name, "quick": quick, "demos": demos,
         "library": {"keys": len(library), "trajectories": library.num_trajectories,
                     "k": library.k, "encoders": library.encoders_identity},
-        "offline_mse": mse, "residual_sac": residual,
+        "library_random": {"keys": len(random_library), "k": random_library.k,
+                           "encoders": random_library.encoders_identity},
+        "encoder_retrieval": retrieval, "offline_mse": mse, "residual_sac": residual,
         "rollouts": {name: e.summary() for name, e in evaluations.items()},
         "shifts": {name: {d: e.summary() for d, e in by_direction.items()}
                    for name, by_direction in shifts.items()},
         "residual_vs_knn_p": FisherExactP(evaluations["residual"].successes,
                                           evaluations["residual"].n,
                                           evaluations["knn"].successes, evaluations["knn"].n),
+        "knn_vs_random_p": FisherExactP(evaluations["knn"].successes, evaluations["knn"].n,
+                                        evaluations["knn_random"].successes,
+                                        evaluations["knn_random"].n),
         "residual_magnitude": {"translation_m": float(np.mean([m[0] for m in magnitudes])),
                                "rotation_rad": float(np.mean([m[1] for m in magnitudes]))},
         "picture": picture, "action_serials": serials}
@@ -257,6 +307,36 @@ def SuccessCell(summary: dict) -> str:
             f"{100 * summary['ci_low']:.0f}-{100 * summary['ci_high']:.0f}%)")
 
 
+def RetrievalCell(details: dict) -> str:
+    """Accuracy and, in brackets, balanced accuracy, as the report's retrieval rows print them."""
+    return f"{100 * details['accuracy']:.1f}% ({100 * details['balanced_accuracy']:.1f}%)"
+
+
+def _TrainedVsRandom(n: dict) -> list[str]:
+    """The report's lines on trained against random encoders: retrieval and closed loop."""
+    r = n["encoder_retrieval"]
+    details = r["details"]
+    return [
+        f"Encoders: trained against random (`{r['random_encoders']}`: the {r['profile']} profile "
+        "untrained). Contact-phase retrieval on the test demos: each held-out sample takes the "
+        f"majority phase of its k = {r['k']} nearest training samples ({r['distance']}); "
+        f"{len(r['held_out_trajectories'])} of {r['trajectories']} trajectories "
+        f"({r['held_out_samples']} samples) held out; always answering the training part's most "
+        f"common phase ({r['majority_phase']}) scores {100 * r['majority_accuracy']:.1f}%. "
+        "Accuracy, balanced accuracy in brackets:", "",
+        "| Encoders: trained vs random | trained | random |", "|---|---|---|",
+        f"| touch: contact-phase retrieval | {RetrievalCell(details['tactile'])} | "
+        f"{RetrievalCell(details['random_tactile'])} |",
+        f"| sound: contact-phase retrieval | {RetrievalCell(details['audio'])} | "
+        f"{RetrievalCell(details['random_audio'])} |",
+        f"| kNN policy in closed loop on `{n['scenario']}` | {SuccessCell(n['rollouts']['knn'])} "
+        f"| {SuccessCell(n['rollouts']['knn_random'])} |", "",
+        f"The kNN policy with trained encoders against random ones on `{n['scenario']}`: Fisher's "
+        f"exact p = {n['knn_vs_random_p']:.3g} (one-sided). The random encoders' library "
+        f"(`library_random.npz`, the same demos): {n['library_random']['keys']} keys, "
+        f"k = {n['library_random']['k']}.", ""]
+
+
 def PipelineReport(result: PipelineResult) -> str:
     n = result.numbers
     d = n["demos"]
@@ -264,7 +344,8 @@ def PipelineReport(result: PipelineResult) -> str:
              "Simulated human tactile demonstrations, tactile and audio encoders trained on them, "
              "the kNN demonstration library, the residual policy trained online with SAC on top "
              "of it, and the policies in closed loop on the robot (rollouts from randomized start "
-             "poses, the same seeds for every policy).", "",
+             "poses, the same seeds for every policy), and what training the encoders buys: "
+             "randomly initialized encoders of the same profile beside the trained ones.", "",
              "| Stage | Result |", "|---|---|"]
     for name in SETS:
         lines.append(f"| {name} demos | {d[name]['trajectories']} trajectories, "
@@ -293,7 +374,7 @@ def PipelineReport(result: PipelineResult) -> str:
     lines += ["", f"kNN + residual against the kNN alone on `{n['scenario']}`: Fisher's exact "
               f"p = {n['residual_vs_knn_p']:.3g} (one-sided). The residual's mean magnitude per "
               f"step: {1000 * m['translation_m']:.2f} mm, {math.degrees(m['rotation_rad']):.2f} "
-              "degrees.", "",
+              "degrees.", "", *_TrainedVsRandom(n),
               "Wall time per stage (s): " + ", ".join(
                   f"{k} {v:.0f}" for k, v in result.stage_times_s.items())
               + (f"; reused from an earlier run: {', '.join(result.skipped)}"
