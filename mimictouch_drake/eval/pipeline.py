@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from mimictouch_drake import INSERTION_SCENARIOS
-from mimictouch_drake.files import WriteAtomically
+from mimictouch_drake.files import ReadJsonObject, WriteAtomically
 from mimictouch_drake.scenario import LoadScenario, Scenario
 from mimictouch_drake.world import SHIFT_SCENARIOS
 
@@ -126,7 +126,6 @@ def _retrieval(out: Path, encoders, random_encoders, result) -> dict:
     held out, split seed 0), written to encoder_retrieval.json; read back when it is there."""
     from mimictouch_drake.data.dataset import read_dataset
     from mimictouch_drake.eval.encoder_eval import evaluate_encoders
-    from mimictouch_drake.files import ReadJsonObject
 
     path = out / "encoder_retrieval.json"
     if path.exists():
