@@ -278,11 +278,12 @@ def test_critic_burn_in_moves_the_critics_and_leaves_the_actor_as_it_was():
 # reward offset -0.5, exploration std 0.3, 1000 critic-only updates first, 2 seed episodes, 4 new
 # episodes per iteration). Measured with the episode loops on the policy's ticks, the
 # deterministic residual on the 4 validation starts, after 8, 16, ..., 48 training episodes
-# (SAC seeds 0, 1, 2; load 2-5):
+# (load 2-5):
 #   1 update per step    seed 0: 0 0 0 0 0 0 (to 56)   seed 1: 0 0 0 0 4 3   seed 2: 0 0 0 0 0 0
 #   2 updates per step   seed 0: 0 0 0 4 3 2   seed 2: 0 0 0 0 4 3   seed 3: 0 0 0 4 4 0
-# So 2 updates per new step (every seed learned; the curve can fall again after its peak). residual.pt is the actor of the best validation evaluation; the
-# test's claim is made on other starts (TEST_SEED ..), looked at by nobody before this test.
+# So 2 updates per new step: every seed learned, and a curve can fall again after its peak.
+# residual.pt is the actor of the best validation evaluation; the test's claim is made on other
+# starts (TEST_SEED ..), looked at by nobody before this test.
 LEARNING_EPISODES = 48
 HELD_OUT = 4
 TEST_SEED = 200_000
