@@ -77,7 +77,7 @@ POLICIES = {"openloop": "open-loop replay", "knn": "kNN policy (T+A+pose)",
             "knn_random": "kNN policy, random encoders",
             "residual": "kNN + residual SAC (MimicTouch)"}
 # The untrained baseline: randomly initialized encoders of the trained ones' profile, seed 0
-# (`policies.factory.LoadEncoders` names them so).
+# (`Encoders.random`; the workers rebuild them from their identity, random-<profile>-0).
 RANDOM_ENCODERS_SEED = 0
 
 
@@ -215,6 +215,7 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quic
     from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.eval.offline import offline_mse
     from mimictouch_drake.eval.rollouts import EvaluateSettings
+    from mimictouch_drake.learning.encoders import Encoders
     from mimictouch_drake.policies.factory import LoadEncoders, PolicySpec
     from mimictouch_drake.statistics import FisherExactP
 
@@ -235,8 +236,7 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quic
     encoders_dir = _encoders(out, size, seed)
     stage("encoders")
     encoders = LoadEncoders(encoders_dir)
-    random_name = f"random-{encoders.profile}-{RANDOM_ENCODERS_SEED}"
-    random_encoders = LoadEncoders(random_name)
+    random_encoders = Encoders.random(profile=encoders.profile, seed=RANDOM_ENCODERS_SEED)
     retrieval = _retrieval(out, encoders, random_encoders, result)
     stage("encoder_retrieval")
     library, library_path = _library(out, "library", encoders, result)
@@ -253,7 +253,7 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quic
     specs = {"openloop": PolicySpec("openloop", demo=str(out / "demos" / "library.h5")),
              "knn": PolicySpec("knn", library=str(library_path), encoders=encoders_dir),
              "knn_random": PolicySpec("knn", library=str(random_library_path),
-                                      encoders=random_name),
+                                      encoders=random_encoders.identity),
              "residual": PolicySpec("residual", residual=str(out / "rl"),
                                     library=str(library_path), encoders=encoders_dir)}
     settings = {"": scenario, **{d: LoadScenario(filename=scenario_file,
