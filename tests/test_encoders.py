@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -9,7 +10,7 @@ import pytest
 import torch
 
 from mimictouch_drake.learning.byol import BYOL
-from mimictouch_drake.learning.encoders import PROFILES, Encoders, EncodersError
+from mimictouch_drake.learning.encoders import PROFILES, Encoders, EncodersError, _prepared_images
 
 torch.set_num_threads(2)
 
@@ -68,6 +69,24 @@ def test_save_load_round_trip_gives_identical_embeddings(tmp_path, encoders, fra
     other = tmp_path / "other"
     Encoders.random("cpu", seed=3).save(other)
     assert Encoders.load(other).identity != loaded.identity
+
+
+def test_channels_last_gives_the_plain_layouts_embeddings_bit_for_bit(tmp_path, encoders, frames):
+    """The tactile ResNet runs channels-last (faster on the CPU) and still gives what the plain
+    (N, C, H, W) layout gives, bit for bit; its file holds the plain layout, so a file's identity
+    does not depend on it."""
+    images, _ = frames
+    plain = copy.deepcopy(encoders.tactile_encoder).to(memory_format=torch.contiguous_format)
+    first = next(m for m in encoders.tactile_encoder.modules() if isinstance(m, torch.nn.Conv2d))
+    assert first.weight.is_contiguous(memory_format=torch.channels_last)
+    assert not first.weight.is_contiguous()
+    for batch in (images[:1], images):
+        with torch.inference_mode():
+            expected = plain(_prepared_images(batch, 128)).numpy()
+        assert np.array_equal(encoders.embed_tactile(batch), expected)
+    encoders.save(tmp_path)
+    state = torch.load(tmp_path / "encoders.pt", weights_only=False)["tactile_state"]
+    assert all(v.is_contiguous() for v in state.values())
 
 
 def test_corrupted_or_missing_file_names_the_file(tmp_path, encoders):

@@ -122,7 +122,7 @@ def test_the_quick_pipeline_runs_and_every_number_in_its_report_comes_from_the_f
     mse = offline_mse(library, read_successful(out / "demos" / "test.h5")[1], encoders,
                       seed=0)["library"]
     assert f"| offline MSE (noisy test set) | {mse:.4f} |" in report
-    from mimictouch_drake.eval.pipeline import POLICIES, RetrievalCell, SuccessCell
+    from mimictouch_drake.eval.pipeline import POLICIES, QUICK, RetrievalCell, SuccessCell
     from mimictouch_drake.statistics import FisherExactP
     from mimictouch_drake.world import SHIFT_SCENARIOS
 
@@ -137,18 +137,19 @@ def test_the_quick_pipeline_runs_and_every_number_in_its_report_comes_from_the_f
     default = {}
     for name, label in POLICIES.items():
         cells = []
-        cells.append(cell(out / f"rollouts_{name}.csv", range(4))[0])
+        cells.append(cell(out / f"rollouts_{name}.csv", range(QUICK.rollouts))[0])
         default[name] = ReadOutcomesCsv(out / f"rollouts_{name}.csv")
         for d in SHIFT_SCENARIOS:
             cells.append(cell(out / f"rollouts_{name}_shift{d}.csv", range(1))[0])
         assert f"| {label} | " + " | ".join(cells) + " |" in report
     k = {name: sum(o.success for o in outcomes) for name, outcomes in default.items()}
-    assert f"Fisher's exact p = {FisherExactP(k['residual'], 4, k['knn'], 4):.3g}" in report
-    trained, random = (cell(out / f"rollouts_{name}.csv", range(4))[0]
+    n = QUICK.rollouts
+    assert f"Fisher's exact p = {FisherExactP(k['residual'], n, k['knn'], n):.3g}" in report
+    trained, random = (cell(out / f"rollouts_{name}.csv", range(n))[0]
                        for name in ("knn", "knn_random"))
     assert f"| kNN policy in closed loop on `Default` | {trained} | {random} |" in report
     assert (f"against random ones on `Default`: Fisher's exact p = "
-            f"{FisherExactP(k['knn'], 4, k['knn_random'], 4):.3g} (one-sided)") in report
+            f"{FisherExactP(k['knn'], n, k['knn_random'], n):.3g} (one-sided)") in report
     # trained against random encoders: the random-encoder library and the retrieval, redone
     random_encoders = LoadEncoders("random-cpu-0")
     random_library = DemoLibrary.load(out / "library_random.npz", encoders=random_encoders)

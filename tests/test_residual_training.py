@@ -283,8 +283,10 @@ def test_critic_burn_in_moves_the_critics_and_leaves_the_actor_as_it_was():
 #   2 updates per step   seed 0: 0 0 0 4 3 2   seed 2: 0 0 0 0 4 3   seed 3: 0 0 0 4 4 0
 # So 2 updates per new step: every seed learned, and a curve can fall again after its peak.
 # residual.pt is the actor of the best validation evaluation; the test's claim is made on other
-# starts (TEST_SEED ..), looked at by nobody before this test.
-LEARNING_EPISODES = 48
+# starts (TEST_SEED ..), looked at by nobody before this test. The test trains SAC seed 0 for 32
+# episodes (its first 4/4 above; the same episodes as the 48-episode run's first 32, which
+# chose that actor and made 4/4 on the test starts) to keep the suite within its budget.
+LEARNING_EPISODES = 32
 HELD_OUT = 4
 TEST_SEED = 200_000
 

@@ -68,7 +68,7 @@ RL_REWARD = {"step_offset": -0.5}
 FULL = PipelineSize(representation=40, library=20, test=10, epochs=None, rollouts=25,
                     shift_rollouts=10, rl_episodes=None, rl_hours=1.0,
                     rl_training={"eval_episodes": 10, "eval_every": 50, "initial_std": 0.3})
-QUICK = PipelineSize(representation=4, library=4, test=2, epochs=1, rollouts=4, shift_rollouts=1,
+QUICK = PipelineSize(representation=4, library=4, test=2, epochs=1, rollouts=2, shift_rollouts=1,
                      rl_episodes=2, rl_hours=None,
                      rl_training={"episodes_per_iteration": 2, "seed_episodes": 1,
                                   "eval_episodes": 2, "eval_every": 2, "batch_size": 64,

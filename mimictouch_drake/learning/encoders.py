@@ -116,7 +116,10 @@ class Encoders:
         self.tactile_config, self.audio_config, self.audio_stats = tactile_config, audio_config, audio_stats
         self.device = resolve_device(device) if isinstance(device, str) else device
         self.batch_size = batch_size
-        self.tactile_encoder = tactile_encoder.to(self.device).eval()
+        # Channels-last: the ResNet's convolutions take 20 ms instead of 28 ms for one 128 x 128
+        # frame at one CPU thread, with bit-identical embeddings (benchmarks/encoder_speed.py).
+        self.tactile_encoder = tactile_encoder.to(self.device,
+                                                  memory_format=torch.channels_last).eval()
         self.audio_encoder = audio_encoder.to(self.device).eval()
         for p in list(self.tactile_encoder.parameters()) + list(self.audio_encoder.parameters()):
             p.requires_grad_(False)
@@ -201,7 +204,8 @@ class Encoders:
         state = {"format": FORMAT, "schema_version": SCHEMA_VERSION, "profile": self.profile,
                  "tactile_config": dataclasses.asdict(tactile_config),
                  "audio_config": dataclasses.asdict(audio_config),
-                 "tactile_state": {k: v.cpu() for k, v in self.tactile_encoder.state_dict().items()},
+                 "tactile_state": {k: v.cpu().contiguous()  # the same bytes as before channels-last
+                                  for k, v in self.tactile_encoder.state_dict().items()},
                  "audio_state": {k: v.cpu() for k, v in self.audio_encoder.state_dict().items()},
                  "audio_mean": self.audio_stats.mean, "audio_std": self.audio_stats.std}
         return SaveTorchAtomically(path, state)
@@ -212,7 +216,8 @@ class Encoders:
         with torch.inference_mode():
             for i in range(0, len(images), self.batch_size):
                 x = _prepared_images(images[i:i + self.batch_size], self.tactile_config.image_size)
-                out.append(self.tactile_encoder(x.to(self.device)).float().cpu().numpy())
+                x = x.to(self.device, memory_format=torch.channels_last)
+                out.append(self.tactile_encoder(x).float().cpu().numpy())
         if not out:
             _prepared_images(images, self.tactile_config.image_size)  # still check what came in
             return np.zeros((0, self.tactile_dim), np.float32)
