@@ -312,3 +312,19 @@ def test_train_residual_collecting_on_ray_fills_the_replay_buffer_as_local_colle
     trained = [torch.load(d / "residual.pt", weights_only=False)["actor"]["state_dict"]
                for d in (local, on_ray)]
     assert all(torch.equal(trained[0][k], trained[1][k]) for k in trained[0])
+
+
+def test_a_run_gets_the_workers_it_asks_for_never_more_than_its_jobs():
+    from mimictouch_drake.backends.backend import CheckProcesses
+    from mimictouch_drake.backends.local import LocalBackend
+
+    backend = LocalBackend()
+    assert backend.workers(None, 100) == backend.default_workers() == (os.cpu_count() or 1)
+    assert backend.workers(3, 100) == 3 and backend.workers(8, 2) == 2
+    assert backend.workers(None, 1) == 1
+    for bad in (0, -2):
+        with pytest.raises(ValueError, match=f"processes: must be >= 1, got {bad}"):
+            backend.workers(bad, 4)
+        with pytest.raises(ValueError, match=f"processes: must be >= 1, got {bad}"):
+            CheckProcesses(bad)
+    CheckProcesses(None)

@@ -128,6 +128,12 @@ class WorkerPool(ABC):
                            f"{tries[i] + 1} of {MAX_TRIES})")
 
 
+def CheckProcesses(processes: int | None) -> None:
+    """A run's `processes`: a number of workers (>= 1), or None for the backend's default."""
+    if processes is not None and processes < 1:
+        raise ValueError(f"processes: must be >= 1, got {processes}")
+
+
 class Backend(ABC):
     """Where a run's workers are. Use as a context manager (or call `close`) to give back what
     it started."""
@@ -147,6 +153,12 @@ class Backend(ABC):
     @abstractmethod
     def default_workers(self) -> int:
         """How many workers a run gets when it names no number (one per core or CPU)."""
+
+    def workers(self, processes: int | None, jobs: int) -> int:
+        """The workers of a run of `jobs` jobs that asked for `processes` (None: the default),
+        never more than one per job."""
+        CheckProcesses(processes)
+        return max(1, min(jobs, processes or self.default_workers()))
 
     @abstractmethod
     def pool(self, setup: Setup, payload: Any, *, files: dict[str, str] | None = None,

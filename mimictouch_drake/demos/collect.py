@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from tqdm import tqdm
 
+from mimictouch_drake.backends.backend import CheckProcesses
 from mimictouch_drake.data.dataset import append_trajectories, demo_seeds
 from mimictouch_drake.demos.human.recording import (HumanDemoConfig, collect_human_demo,
                                                     process_human_demo)
@@ -132,8 +133,7 @@ def Collect(source: str, scenario: Scenario, *, scenario_name: str, n: int, seed
     reset_time = RESET_TIME_S[source] if reset_time is None else float(reset_time)
     if n <= 0 or not reset_time >= 0:
         raise ValueError(f"n must be > 0 and reset_time >= 0 s, got n={n}, reset_time={reset_time}")
-    if processes is not None and processes < 1:
-        raise ValueError(f"processes: must be >= 1, got {processes}")
+    CheckProcesses(processes)
     attempts = 3 * n if usable_only else n
     seeds = range(seed, seed + attempts)
     if out is not None:
@@ -148,7 +148,7 @@ def Collect(source: str, scenario: Scenario, *, scenario_name: str, n: int, seed
     bar = tqdm(total=n, desc=f"collect {source}", unit="demo", disable=not progress)
     try:
         with backend.pool(_collect_worker, payload,
-                          workers=min(attempts, processes or backend.default_workers()),
+                          workers=backend.workers(processes, attempts),
                           describe=lambda s: f"{source} demo seed {s}") as pool:
             results = pool.results(_collect_job, seeds)
             for i, result in results:

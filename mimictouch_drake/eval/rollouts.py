@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
+from mimictouch_drake.backends.backend import CheckProcesses
 from mimictouch_drake.backends.shipping import SpecFiles, WithFiles
 from mimictouch_drake.files import WriteAtomically
 from mimictouch_drake.policies.factory import MakePolicy, MakeResidual, PolicySpec
@@ -355,8 +356,7 @@ def EvaluateSettings(scenarios: Mapping[str, Scenario], spec: PolicySpec, *,
                              + (f" for {name}" if name else ""))
     if seed < 0:
         raise ValueError(f"seed: must be >= 0, got {seed}")
-    if processes is not None and processes < 1:
-        raise ValueError(f"processes: must be >= 1, got {processes}")
+    CheckProcesses(processes)
     for scenario in scenarios.values():
         scenario.validate()
     backend = backend if backend is not None else LocalBackend()
@@ -375,7 +375,7 @@ def EvaluateSettings(scenarios: Mapping[str, Scenario], spec: PolicySpec, *,
     retried: dict[str, list[int]] = {name: [] for name in scenarios}
     if todo:
         total = sum(counts.values())
-        workers = min(len(todo), processes or backend.default_workers())
+        workers = backend.workers(processes, len(todo))
         bar = tqdm(total=total, initial=total - len(todo), desc=f"rollouts {spec.kind}",
                    unit="rollout", disable=not progress)
         try:

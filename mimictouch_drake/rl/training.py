@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
+from mimictouch_drake.backends.backend import CheckProcesses
 from mimictouch_drake.statistics import WilsonInterval
 from mimictouch_drake.files import ConfigDifferences, SaveTorchAtomically, WriteAtomically
 
@@ -430,7 +431,7 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
         from mimictouch_drake.backends.local import LocalBackend
 
         backend = LocalBackend()
-    processes = processes or backend.default_workers()
+    CheckProcesses(processes)
     scenario.validate()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -546,9 +547,8 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
         return result()  # nothing left to do: no workers to start
     bar = tqdm(total=episodes, initial=counters["episodes"], desc="train-residual",
                unit="episode", disable=not progress)
-    with EpisodeWorkers(spec, min(processes, max(config.episodes_per_iteration,
-                                                 config.eval_episodes)),
-                        backend=backend) as workers:
+    jobs = max(config.episodes_per_iteration, config.eval_episodes)  # at once, at most
+    with EpisodeWorkers(spec, backend.workers(processes, jobs), backend=backend) as workers:
         if saved is None:
             t0 = time.perf_counter()
             seeds = [(None, config.training_start_seed(-1 - i), 0, True)
