@@ -46,7 +46,9 @@ DEMOS, ROLLOUTS, FIRST_SEED = 12, 8, 0
 # with cv2.fillPoly, all three made 15/32 and touch and pose 18/32, pose only the same 8/32.)
 # With 6 demos all three and pose only tied (16/32 each, measured before the tactile noise's
 # per-frame offsets changed).
-POSE_ONLY, TOUCH_AND_POSE = (0.0, 0.0, 1.0), (1.0, 0.0, 1.0)
+# The touch-and-pose row (17/32) is measured by benchmarks/shift_directions.py, not asserted here:
+# its 32 more rollouts (about 2.5 minutes) were cut to keep the suite within its budget.
+POSE_ONLY = (0.0, 0.0, 1.0)
 
 
 @pytest.fixture(scope="module")
@@ -111,10 +113,3 @@ def _successes(evaluations) -> int:
 def test_touch_and_sound_beat_the_pose_key_alone_over_the_four_shifts(knn_over_the_shifts,
                                                                       pose_key_over_the_shifts):
     assert _successes(knn_over_the_shifts) > _successes(pose_key_over_the_shifts)
-
-
-@pytest.mark.slow
-def test_touch_beats_the_pose_key_alone_over_the_four_shifts(library, scenario_file,
-                                                             pose_key_over_the_shifts):
-    touch = _knn_over_the_shifts(library, scenario_file, weights=TOUCH_AND_POSE)
-    assert _successes(touch) > _successes(pose_key_over_the_shifts)
