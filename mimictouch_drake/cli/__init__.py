@@ -8,6 +8,7 @@
   encoders.py  train-encoders, eval-encoders
   policy.py    build-library, offline-eval
   rollouts.py  evaluate, ablation, pipeline
+  paper.py     paper (every experiment of the paper, resumable, with report.md)
 """
 
 from mimictouch_drake.cli.app import main

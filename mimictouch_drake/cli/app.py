@@ -9,10 +9,10 @@ import sys
 import threading
 from collections.abc import Sequence
 
-from mimictouch_drake.cli import demos, encoders, policy, residual, rollouts, station
+from mimictouch_drake.cli import demos, encoders, paper, policy, residual, rollouts, station
 
 # Each command group's module adds its subcommands with `add_commands(commands)`.
-COMMAND_GROUPS = (station, demos, encoders, policy, rollouts, residual)
+COMMAND_GROUPS = (station, demos, encoders, policy, rollouts, residual, paper)
 
 # The signal that is ending the command, once one is (see _end_on_sigterm).
 _ending: list[int] = []

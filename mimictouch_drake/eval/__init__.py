@@ -9,4 +9,6 @@
   serial_plot.py   the paper's action-serial-number plot
   knn_trace.py     one kNN rollout traced tick by tick: neighbours, distances by input, frames
   pipeline.py      demos -> encoders -> library -> residual SAC -> closed loop, with report.md
+  paper.py         the paper's experiments in one resumable run (pipeline, MULSA, sources, ablation,
+                   generalization) and its report.md beside the paper's numbers
 """

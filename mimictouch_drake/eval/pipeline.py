@@ -206,10 +206,12 @@ def _serials(evaluation, out: Path) -> dict | None:
 def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quick: bool = False,
                 seed: int = 0, processes: int | None = None,
                 scenario_file: Path | str = INSERTION_SCENARIOS,
-                backend: Backend | None = None) -> PipelineResult:
+                backend: Backend | None = None,
+                size: PipelineSize | None = None) -> PipelineResult:
     """Runs every stage whose output is missing in `out` (see the module docstring) on `backend`
     (default: worker processes here); the Shift directions are the scenarios of `scenario_file`
-    named in `world.SHIFT_SCENARIOS`."""
+    named in `world.SHIFT_SCENARIOS`. `size` replaces QUICK / FULL (e.g. `eval/paper.py`'s own
+    quick size); `quick` then only labels the report."""
     import numpy as np
 
     from mimictouch_drake.data.dataset import read_successful
@@ -219,7 +221,7 @@ def RunPipeline(scenario: Scenario, *, scenario_name: str, out: Path | str, quic
     from mimictouch_drake.policies.factory import LoadEncoders, PolicySpec
     from mimictouch_drake.statistics import FisherExactP
 
-    size = QUICK if quick else FULL
+    size = size if size is not None else QUICK if quick else FULL
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     result = PipelineResult()
