@@ -29,7 +29,7 @@ import json
 import math
 import shutil
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -303,7 +303,7 @@ class PaperResult:
 def RunPaper(scenario: Scenario, *, scenario_name: str, out: Path | str,
              size: PaperSize = FULL, seed: int = 0, processes: int | None = None,
              backend: Backend | None = None, scenario_file: Path | str = INSERTION_SCENARIOS,
-             say=print) -> PaperResult:
+             say: Callable[[str], object] = print) -> PaperResult:
     """Runs the stages missing in `out` (module docstring), says each one's expected and
     measured time through `say`, and writes report.md and report.json."""
     if not isinstance(size, PaperSize):
