@@ -140,12 +140,9 @@ def CheckReport(out: Path, size=QUICK) -> None:
     for source in SOURCES:
         folder = out / "sources" / source
         c = json.loads((folder / "collection.json").read_text())
-        ids, good, _ = read_successful(folder / "demos.h5") if (folder / "demos.h5").exists() \
-            else ([], [], 0)
-        assert c["usable"] == len(good) and c["n"] >= c["usable"]
         line = next(x for x in report.splitlines() if x.startswith(f"| {SOURCE_LABELS[source]} |"))
-        assert f"| {c['usable']}/{c['n']} (" in line
-        if good:
+        assert f"| {c['usable']}/{c['n']} (" in line and c["n"] >= c["usable"]
+        if (folder / "library.npz").exists():
             assert _csv_cell(folder / "rollouts_knn.csv", range(size.source_rollouts))[0] in line
     # the ablation: success from its CSVs, the T+A MSE is the pipeline library's own
     for name in ABLATION:

@@ -243,9 +243,10 @@ def _stage_sources(c: _Context) -> None:
             continue  # no usable demo: no library (the report says so)
         library_path = folder / "library.npz"
         if not library_path.exists():
-            _, good, _ = read_successful(demos)
-            if not good:
-                continue
+            try:
+                _, good, _ = read_successful(demos)
+            except ValueError:
+                continue  # usable demos, none labelled a success: no library (the report says so)
             DemoLibrary.build(good, encoders, progress=True).save(library_path)
         Evaluate(c.scenario, PolicySpec("knn", library=str(library_path), encoders=c.encoders),
                  n=c.size.source_rollouts, seed=c.seed, processes=c.processes,
