@@ -217,6 +217,22 @@ def _stage_mulsa(c: _Context) -> None:
              csv_path=folder / "rollouts_mulsa.csv", backend=c.backend)
 
 
+def AtRate(scenario: Scenario, rate_hz: float) -> Scenario:
+    """`scenario` with its policy acting at `rate_hz` (a library's demonstration rate: the
+    teleoperated sources record at 5 Hz, and a kNN replays one demo step per action) and the same
+    time budget (controller.max_actions scaled); itself when the rate is already that."""
+    import copy
+
+    c = scenario.controller
+    if abs(c.policy_rate - rate_hz) <= 1e-9 * rate_hz:
+        return scenario
+    s = copy.deepcopy(scenario)
+    s.controller.max_actions = max(1, int(round(c.max_actions * rate_hz / c.policy_rate)))
+    s.controller.policy_rate = float(rate_hz)
+    s.validate()
+    return s
+
+
 def _stage_sources(c: _Context) -> None:
     from mimictouch_drake.data.dataset import read_successful
     from mimictouch_drake.demos.collect import Collect
@@ -248,7 +264,8 @@ def _stage_sources(c: _Context) -> None:
             except ValueError:
                 continue  # usable demos, none labelled a success: no library (the report says so)
             DemoLibrary.build(good, encoders, progress=True).save(library_path)
-        Evaluate(c.scenario, PolicySpec("knn", library=str(library_path), encoders=c.encoders),
+        Evaluate(AtRate(c.scenario, DemoLibrary.load(library_path).rate_hz),
+                 PolicySpec("knn", library=str(library_path), encoders=c.encoders),
                  n=c.size.source_rollouts, seed=c.seed, processes=c.processes,
                  csv_path=folder / "rollouts_knn.csv", backend=c.backend)
 
@@ -576,7 +593,9 @@ def PaperReport(n: Mapping) -> str:
             f"{a} > {b}: {_P((src.get(a) or {}).get('success'), (src.get(b) or {}).get('success'))}"
             for a, b in pairs) + ". Throughput in simulated time: each attempt's demo plus the "
             "source's reset (demos/collect.py); demos collected until the usable number, every "
-            "attempt counted.", ""]
+            "attempt counted. Each source's kNN acts at its demonstrations' rate (the "
+            "teleoperated ones record at 5 Hz, the human ones are aligned to 15 Hz) with the "
+            "same time budget per rollout.", ""]
     # ablation
     ab = n.get("ablation")
     lines += ["## Modality ablation (trained encoders)", ""]
