@@ -348,6 +348,8 @@ def RunPaper(scenario: Scenario, *, scenario_name: str, out: Path | str,
         WriteAtomically(id_path, json.dumps(identity, indent=1).encode())
     stages_path = out / "stages.json"
     done = json.loads(stages_path.read_text()) if stages_path.exists() else {}
+    partial_path = out / "stages_tried.json"  # wall time spent in each stage, tries included
+    partial = json.loads(partial_path.read_text()) if partial_path.exists() else {}
     import os
 
     workers = processes or (backend.default_workers() if backend is not None
@@ -374,8 +376,14 @@ def RunPaper(scenario: Scenario, *, scenario_name: str, out: Path | str,
             continue
         say(f"[{k}/{len(STAGES)}] {name}: expected about {_Duration(expected[name])}")
         start = time.perf_counter()
-        _RUN[name](context)
-        wall = time.perf_counter() - start
+        try:
+            _RUN[name](context)
+        finally:
+            # the time of an interrupted try counts toward the stage's wall time
+            spent = partial.get(name, 0.0) + time.perf_counter() - start
+            partial[name] = spent
+            WriteAtomically(partial_path, json.dumps(partial, indent=1).encode())
+        wall = spent
         result.stage_times_s[name] = wall
         done[name] = {"wall_time_s": wall, "finished": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
         WriteAtomically(stages_path, json.dumps(done, indent=1).encode())
