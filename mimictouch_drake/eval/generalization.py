@@ -179,6 +179,8 @@ def _Counts(columns: Sequence[Column], n_per_column) -> dict[str, int]:
     """Rollouts per setting key: the paper's, or each column's n split across its settings."""
     counts = {}
     for col in columns:
+        if not col.settings:
+            continue  # not simulated: no rollouts to count (nor to split)
         if n_per_column is None:
             counts.update({s.key: s.n for s in col.settings})
             continue
