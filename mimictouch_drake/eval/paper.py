@@ -362,10 +362,11 @@ def RunPaper(scenario: Scenario, *, scenario_name: str, out: Path | str,
     left = sum(expected[s] for s in todo)
     say(f"paper ({size.name}): {len(todo)} of {len(STAGES)} stages to run"
         + (f" ({', '.join(s for s in STAGES if s in done)} done before)" if done else "")
-        + f"; expected about {_Duration(left)} on {workers} worker(s), at "
+        + ("; nothing to run" if not todo else
+           f"; expected about {_Duration(left)} on {workers} worker(s), at "
         f"{measured or ASSUMED_ROLLOUT_S:.0f} s per rollout "
         f"({'measured here' if measured else 'assumed'}): "
-        + ", ".join(f"{s} {_Duration(expected[s])}" for s in todo))
+        + ", ".join(f"{s} {_Duration(expected[s])}" for s in todo)))
     context = _Context(scenario, scenario_name, out, size, seed, processes, backend,
                        scenario_file)
     for k, name in enumerate(STAGES, start=1):
