@@ -21,6 +21,18 @@ def scenario_file() -> Path:
     return SCENARIO_FILE
 
 
+@pytest.fixture(scope="session")
+def quick_pipeline(tmp_path_factory) -> Path:
+    """The folder of `mimictouch pipeline --quick --out run --json`, run as the README's first
+    command runs it, once per session: test_pipeline.py checks it and test_paper.py starts the
+    paper's quick run from it (the paper's pipeline stage is this quick pipeline)."""
+    from mimictouch_drake.cli import main
+
+    out = tmp_path_factory.mktemp("quick_pipeline") / "run"
+    assert main(["pipeline", "--quick", "--out", str(out), "--json"]) == 0
+    return out
+
+
 @pytest.fixture(autouse=True)
 def memq_only(monkeypatch):
     """Every LCM a test opens is in-process (memq://): nothing leaves this machine."""

@@ -28,7 +28,7 @@ def test_the_report_puts_the_papers_numbers_beside_ours_with_intervals_and_p_val
                    "mulsa": {"wall_time_s": 120.0, "finished": "t2"}},
         "pipeline": {"scenario": "Default", "offline_mse": 0.189,
                      "rollouts": {"openloop": _summary(2, 25), "knn": _summary(8, 25),
-                                  "residual": _summary(15, 25)},
+                                  "knn_random": _summary(7, 25), "residual": _summary(15, 25)},
                      "shifts": {p: {"+x": _summary(1, 10)} for p in POLICIES},
                      "residual_sac": {}, "figures": ["pipeline/rl/learning_curve.png"],
                      "residual_magnitude": {"translation_m": 0.001, "rotation_rad": 0.01}},
@@ -178,10 +178,16 @@ def CheckReport(out: Path, size=QUICK) -> None:
 
 @pytest.mark.slow
 def test_the_quick_paper_run_reports_only_what_its_files_say_and_a_second_run_reuses_them(
-        tmp_path):
+        tmp_path, quick_pipeline):
+    """The paper's pipeline stage is the quick pipeline (the same size, seed and scenario), so
+    the run starts from the session's quick pipeline folder (conftest.py) and resumes it: its
+    other four stages run here."""
+    import shutil
+
     from mimictouch_drake.cli import main
 
     out = tmp_path / "paper"
+    shutil.copytree(quick_pipeline, out / "pipeline")
     assert main(["paper", "--quick", "--out", str(out), "--json"]) == 0
     CheckReport(out)
     report = (out / "report.md").read_text()

@@ -91,7 +91,8 @@ def test_the_report_states_every_stage_side_by_side_and_links_the_pictures():
 
 
 @pytest.mark.slow
-def test_the_quick_pipeline_runs_and_every_number_in_its_report_comes_from_the_files(tmp_path):
+def test_the_quick_pipeline_runs_and_every_number_in_its_report_comes_from_the_files(
+        quick_pipeline):
     """`mimictouch pipeline --quick`, as the README's first command runs it; then each figure of
     report.md is recomputed from the files beside it (datasets, library, encoders, rollout CSVs):
     a report that said something its files do not would fail here."""
@@ -105,8 +106,7 @@ def test_the_quick_pipeline_runs_and_every_number_in_its_report_comes_from_the_f
     from mimictouch_drake.policies.factory import LoadEncoders
     from mimictouch_drake.policies.knn.library import DemoLibrary
 
-    out = tmp_path / "run"
-    assert main(["pipeline", "--quick", "--out", str(out), "--json"]) == 0
+    out = quick_pipeline  # conftest.py: main(["pipeline", "--quick", "--out", ..., "--json"])
     report = (out / "report.md").read_text()
     numbers = json.loads((out / "report.json").read_text())
 

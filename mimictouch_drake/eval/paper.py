@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
@@ -97,9 +96,7 @@ FULL = PaperSize("full", _pipeline.FULL, mulsa_epochs=None, source_demos=20, sou
                  ablation_rollouts=25, openloop_demos=5, generalization_n=None,
                  generalization_columns=None)
 QUICK = PaperSize(
-    "quick", PipelineSize(representation=3, library=3, test=1, epochs=1, rollouts=2,
-                          shift_rollouts=1, rl_episodes=2, rl_hours=None,
-                          rl_training=_pipeline.QUICK.rl_training),
+    "quick", _pipeline.QUICK,  # the encoders' retrieval needs two test demos
     mulsa_epochs=1, source_demos=2, source_rollouts=1, ablation_rollouts=1, openloop_demos=2,
     generalization_n=1, generalization_columns=("Tilt 10", "Two-stage", "Assem"))
 
