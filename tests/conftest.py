@@ -23,12 +23,13 @@ def scenario_file() -> Path:
 
 @pytest.fixture(scope="session")
 def quick_pipeline(tmp_path_factory) -> Path:
-    """The folder of `mimictouch pipeline --quick --out run --json`, run as the README's first
-    command runs it, once per session: test_pipeline.py checks it and test_paper.py starts the
-    paper's quick run from it (the paper's pipeline stage is this quick pipeline)."""
+    """The folder of `mimictouch pipeline --quick --out <folder> --json`, run as the README's
+    first command runs it, once per session: test_pipeline.py checks it, and test_paper.py runs
+    `paper --quick` in its parent, whose pipeline stage (the same quick size) it is. In place,
+    not copied: a rollout CSV's journal names the files it read by path."""
     from mimictouch_drake.cli import main
 
-    out = tmp_path_factory.mktemp("quick_pipeline") / "run"
+    out = tmp_path_factory.mktemp("paper") / "pipeline"
     assert main(["pipeline", "--quick", "--out", str(out), "--json"]) == 0
     return out
 

@@ -178,16 +178,13 @@ def CheckReport(out: Path, size=QUICK) -> None:
 
 @pytest.mark.slow
 def test_the_quick_paper_run_reports_only_what_its_files_say_and_a_second_run_reuses_them(
-        tmp_path, quick_pipeline):
+        quick_pipeline):
     """The paper's pipeline stage is the quick pipeline (the same size, seed and scenario), so
-    the run starts from the session's quick pipeline folder (conftest.py) and resumes it: its
-    other four stages run here."""
-    import shutil
-
+    the run resumes the session's quick pipeline folder (conftest.py) in place: its other four
+    stages run here."""
     from mimictouch_drake.cli import main
 
-    out = tmp_path / "paper"
-    shutil.copytree(quick_pipeline, out / "pipeline")
+    out = quick_pipeline.parent
     assert main(["paper", "--quick", "--out", str(out), "--json"]) == 0
     CheckReport(out)
     report = (out / "report.md").read_text()
