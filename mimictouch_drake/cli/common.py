@@ -54,6 +54,18 @@ def open_backend(args: argparse.Namespace) -> Backend:
     return MakeBackend(args.backend, address=args.ray_address)
 
 
+def add_run_folder_arguments(parser: argparse.ArgumentParser, *, quick_help: str) -> None:
+    """--out, --quick, --seed and --processes of the commands that run a resumable chain of stages
+    into one folder (`pipeline`, `paper`)."""
+    parser.add_argument("--out", required=True, help="folder for every stage's output and "
+                        "report.md (a run resumes from what is there)")
+    parser.add_argument("--quick", action="store_true", help=quick_help)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the demos, the training and "
+                        "the first rollout")
+    parser.add_argument("--processes", type=int, help="demo, rollout and episode workers "
+                        "(default: one per core, or per CPU of the Ray cluster)")
+
+
 def add_json_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
 

@@ -35,20 +35,14 @@ def _paper(args) -> int:
 
 def add_commands(commands: argparse._SubParsersAction) -> None:
     from mimictouch_drake.cli.common import (add_backend_arguments, add_json_argument,
-                                             add_scenario_arguments)
+                                             add_run_folder_arguments, add_scenario_arguments)
 
     paper = commands.add_parser(
         "paper", help="the paper's experiments in one run: the pipeline, MULSA, the demo "
                       "sources (Table 1), the modality ablation and the generalization table "
                       "(Table 2); runs what is missing in --out and writes report.md")
     add_scenario_arguments(paper)
-    paper.add_argument("--out", required=True, help="folder for every stage's output and "
-                       "report.md (a second run reuses every finished stage)")
-    paper.add_argument("--quick", action="store_true", help="every stage at a toy size (minutes)")
-    paper.add_argument("--seed", type=int, default=0, help="seed of the demos, the training and "
-                       "the first rollout")
-    paper.add_argument("--processes", type=int, help="rollout and episode workers (default: one "
-                       "per core, or per CPU of the Ray cluster)")
+    add_run_folder_arguments(paper, quick_help="every stage at a toy size (minutes)")
     add_backend_arguments(paper)
     add_json_argument(paper)
     paper.set_defaults(run=_paper)

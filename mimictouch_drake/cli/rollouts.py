@@ -10,8 +10,8 @@ from dataclasses import asdict
 from pathlib import Path
 
 from mimictouch_drake.cli.common import (ENCODERS_HELP, add_backend_arguments, add_json_argument,
-                                         add_scenario_arguments, load_scenario, open_backend,
-                                         print_json)
+                                         add_run_folder_arguments, add_scenario_arguments,
+                                         load_scenario, open_backend, print_json)
 
 PROCESSES_HELP = ("workers (default: one per core, or per CPU of the Ray cluster, at most --n)")
 
@@ -174,13 +174,7 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
                          "the scenario and zero-shot on the four Shift directions, write a "
                          "report")
     add_scenario_arguments(pipe)
-    pipe.add_argument("--out", required=True, help="folder for every stage's output and "
-                      "report.md (a run resumes from what is there)")
-    pipe.add_argument("--quick", action="store_true", help="a small version in a few minutes")
-    pipe.add_argument("--seed", type=int, default=0, help="seed of the demos, the training and "
-                      "the first rollout")
-    pipe.add_argument("--processes", type=int, help="demo, rollout and episode workers (default: "
-                      "one per core, or per CPU of the Ray cluster)")
+    add_run_folder_arguments(pipe, quick_help="a small version in a few minutes")
     add_backend_arguments(pipe)
     add_json_argument(pipe)
     pipe.set_defaults(run=_pipeline)
