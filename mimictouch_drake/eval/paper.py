@@ -34,6 +34,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from mimictouch_drake import INSERTION_SCENARIOS
+from mimictouch_drake.backends.backend import CheckProcesses
+from mimictouch_drake.backends.local import LocalBackend
 from mimictouch_drake.eval import pipeline as _pipeline
 from mimictouch_drake.eval.pipeline import PipelineSize, SuccessCell
 from mimictouch_drake.files import WriteAtomically
@@ -325,8 +327,7 @@ def RunPaper(scenario: Scenario, *, scenario_name: str, out: Path | str,
         raise ValueError(f"size: expected a PaperSize (paper.FULL or paper.QUICK), got {size!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed: must be an integer >= 0, got {seed!r}")
-    if processes is not None and processes < 1:
-        raise ValueError(f"processes: must be >= 1, got {processes}")
+    CheckProcesses(processes)
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out}: exists and is not a folder")
@@ -347,10 +348,7 @@ def RunPaper(scenario: Scenario, *, scenario_name: str, out: Path | str,
     done = json.loads(stages_path.read_text()) if stages_path.exists() else {}
     partial_path = out / "stages_tried.json"  # wall time spent in each stage, tries included
     partial = json.loads(partial_path.read_text()) if partial_path.exists() else {}
-    import os
-
-    workers = processes or (backend.default_workers() if backend is not None
-                            else os.cpu_count() or 1)
+    workers = processes or (backend if backend is not None else LocalBackend()).default_workers()
     measured = MeasuredRolloutSeconds(out)
     expected = ExpectedSeconds(size, workers=workers,
                                rollout_s=measured or ASSUMED_ROLLOUT_S)

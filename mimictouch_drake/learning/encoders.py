@@ -116,8 +116,9 @@ class Encoders:
         self.tactile_config, self.audio_config, self.audio_stats = tactile_config, audio_config, audio_stats
         self.device = resolve_device(device) if isinstance(device, str) else device
         self.batch_size = batch_size
-        # Channels-last: the ResNet's convolutions take 20 ms instead of 28 ms for one 128 x 128
-        # frame at one CPU thread, with bit-identical embeddings (benchmarks/encoder_speed.py).
+        # Channels-last: one frame at one CPU thread took 18-19 ms instead of 22-35 ms on the idle
+        # 2-core machine (benchmarks/encoder_speed.py --threads 1, docs/performance.md), with
+        # bit-identical embeddings (tests/test_encoders.py).
         self.tactile_encoder = tactile_encoder.to(self.device,
                                                   memory_format=torch.channels_last).eval()
         self.audio_encoder = audio_encoder.to(self.device).eval()
