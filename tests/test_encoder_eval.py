@@ -177,7 +177,11 @@ def demos():
 def test_evaluate_encoders_compares_trained_random_and_raw_features(encoders, demos):
     from mimictouch_drake.eval.encoder_eval import evaluate_encoders
 
+    from mimictouch_drake.learning.byol_a import SpectrogramStats
+
     trained, random = encoders
+    # As a trained encoder has: its training set's log-mel statistics, not the identity.
+    trained = trained.with_audio_stats(SpectrogramStats(mean=-6.0, std=2.5))
     ev = evaluate_encoders(demos, trained, random, held_out_share=0.5, seed=2)
     r = ev.report
     labelled = sum(int(np.sum(t.phase >= 0)) for t in demos)
@@ -195,8 +199,15 @@ def test_evaluate_encoders_compares_trained_random_and_raw_features(encoders, de
     n = len(first)
     np.testing.assert_allclose(ev.features["tactile"][:n], trained.embed_tactile(demos[0].tactile[first]),
                                rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(ev.features["random_audio"][:n], random.embed_audio(demos[0].audio[first]),
+    # The random baseline differs from the trained encoders by its weights alone: it gets their
+    # pre-normalization, which changes its embeddings.
+    assert r["audio_statistics"] == [-6.0, 2.5]
+    windows = demos[0].audio[first]
+    np.testing.assert_allclose(ev.features["random_audio"][:n],
+                               random.with_audio_stats(trained.audio_stats).embed_audio(windows),
                                rtol=1e-5, atol=1e-6)
+    assert not np.allclose(ev.features["random_audio"][:n], random.embed_audio(windows), atol=1e-3)
+    assert random.audio_stats == SpectrogramStats()  # the baseline itself is left as it was
     assert np.array_equal(ev.phase[:n], demos[0].phase[first])
 
 

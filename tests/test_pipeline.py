@@ -24,7 +24,8 @@ def test_a_stored_retrieval_report_is_reused_only_for_the_same_encoders(tmp_path
     and refuses a file written for other encoders, naming it."""
     from types import SimpleNamespace
 
-    stored = {"encoders": "ab" * 32, "random_encoders": "random-cpu-0", "tactile_accuracy": 0.5}
+    stored = {"encoders": "ab" * 32, "random_encoders": "random-cpu-0", "tactile_accuracy": 0.5,
+              "audio_statistics": [-6.0, 2.5]}
     (tmp_path / "encoder_retrieval.json").write_text(json.dumps(stored))
     trained, random = SimpleNamespace(identity="ab" * 32), SimpleNamespace(identity="random-cpu-0")
     result = PipelineResult()
@@ -32,6 +33,12 @@ def test_a_stored_retrieval_report_is_reused_only_for_the_same_encoders(tmp_path
     assert result.skipped == ["encoder_retrieval"]
     with pytest.raises(ValueError, match=r"encoder_retrieval.json.*'cd.*remove it"):
         _retrieval(tmp_path, SimpleNamespace(identity="cd" * 32), random, PipelineResult())
+    # A report from before the random baseline got the trained statistics is evaluated again
+    # (here it looks for the test demos, which this folder lacks).
+    del stored["audio_statistics"]
+    (tmp_path / "encoder_retrieval.json").write_text(json.dumps(stored))
+    with pytest.raises(Exception, match=r"test.h5"):
+        _retrieval(tmp_path, trained, random, PipelineResult())
 
 
 def test_the_report_states_every_stage_side_by_side_and_links_the_pictures():

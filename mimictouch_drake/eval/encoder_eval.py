@@ -11,7 +11,11 @@ Features compared, for touch and for sound separately:
 
 * the trained encoders' embeddings (`Encoders.embed_tactile` / `embed_audio`);
 * the embeddings of randomly initialized encoders of the same profile (`Encoders.random`): what
-  the architecture gives before any learning;
+  the architecture gives before any learning. They get the trained encoders' pre-normalization
+  of the log-mels (the training set's mean and standard deviation), which is statistics, not
+  learning: so the two differ by their weights alone. (Without it, random audio embeddings of
+  the raw log-mels retrieved the phase 0.08 less often on 10 held-out demos, 0.80 against 0.88,
+  which had hidden that training lowered the audio retrieval: docs/learning.md);
 * raw inputs: the tactile image downscaled (area averaging) to 32 x 24 pixels, and the window's
   log-mel spectrogram as the audio encoder's front end computes it (`byol_a.log_mel_spectrogram`
   with the encoders' config: 16 kHz, 64 ms window, 10 ms hop, 64 mel bins, 60-7,800 Hz), both
@@ -230,6 +234,7 @@ def evaluate_encoders(trajectories: list[Trajectory], encoders: Encoders,
             f"{random_encoders.tactile_dim}, audio {random_encoders.audio_dim}), the evaluated "
             f"encoders ({encoders.identity}) (tactile {encoders.tactile_dim}, audio "
             f"{encoders.audio_dim}): the baseline must be of the same profile")
+    random_encoders = random_encoders.with_audio_stats(encoders.audio_stats)
     parts = {name: [] for name in FEATURES}
     for traj, keep in zip(trajectories, indices):  # one trajectory's samples at a time
         if not len(keep):
@@ -250,6 +255,8 @@ def evaluate_encoders(trajectories: list[Trajectory], encoders: Encoders,
                                    held_out_share=held_out_share, seed=seed)
     evaluation.report.update({"encoders": encoders.identity, "profile": encoders.profile,
                               "random_encoders": random_encoders.identity,
+                              "audio_statistics": [encoders.audio_stats.mean,
+                                                   encoders.audio_stats.std],
                               "trajectories": len(trajectories),
                               "labelled_samples": len(phase)})
     return evaluation

@@ -123,20 +123,23 @@ def _encoders(out: Path, size: PipelineSize, seed: int) -> str:
 
 def _retrieval(out: Path, encoders, random_encoders, result) -> dict:
     """`evaluate_encoders`' report on the test demos (its defaults: 1-NN, 30% of the trajectories
-    held out, split seed 0), written to encoder_retrieval.json; read back when it is there."""
+    held out, split seed 0), written to encoder_retrieval.json; read back when it is there and
+    made with the random baseline given the trained encoders' audio statistics (a report from
+    before that is evaluated again)."""
     from mimictouch_drake.data.dataset import read_dataset
     from mimictouch_drake.eval.encoder_eval import evaluate_encoders
 
     path = out / "encoder_retrieval.json"
     if path.exists():
-        result.skipped.append("encoder_retrieval")
         report = ReadJsonObject(path, what="the encoder retrieval stage's report")
         found = (report.get("encoders"), report.get("random_encoders"))
         if found != (encoders.identity, random_encoders.identity):
             raise ValueError(f"{path}: evaluates encoders {found}, not this run's "
                              f"{(encoders.identity, random_encoders.identity)}; remove it to "
                              "evaluate them again")
-        return report
+        if "audio_statistics" in report:
+            result.skipped.append("encoder_retrieval")
+            return report
     test = out / "demos" / "test.h5"
     report = evaluate_encoders(read_dataset(test, load_raw=False), encoders, random_encoders,
                                where=str(test)).report

@@ -156,6 +156,14 @@ class Encoders:
                    audio_encoder=copy.deepcopy(audio.online_encoder).cpu(), audio_stats=audio_stats,
                    identity=identity, device=device)
 
+    def with_audio_stats(self, audio_stats: SpectrogramStats) -> "Encoders":
+        """The same networks (shared, not copied) with another pre-normalization of the
+        log-mels: a random baseline given a trained encoder's statistics differs from it by the
+        weights alone."""
+        other = copy.copy(self)
+        other.audio_stats = audio_stats
+        return other
+
     @classmethod
     def load(cls, directory: Union[str, Path], device: str = "cpu") -> "Encoders":
         """Reads `directory`/encoders.pt; a missing, corrupt or foreign file raises EncodersError."""
