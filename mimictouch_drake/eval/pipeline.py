@@ -322,7 +322,9 @@ def _TrainedVsRandom(n: dict) -> list[str]:
     details = r["details"]
     return [
         f"Encoders: trained against random (`{r['random_encoders']}`: the {r['profile']} profile "
-        "untrained). Contact-phase retrieval on the test demos: each held-out sample takes the "
+        "untrained; in the retrieval with the trained encoders' log-mel statistics, so that the "
+        "two differ by their weights alone). Contact-phase retrieval on the test demos: each "
+        "held-out sample takes the "
         f"majority phase of its k = {r['k']} nearest training samples ({r['distance']}); "
         f"{len(r['held_out_trajectories'])} of {r['trajectories']} trajectories "
         f"({r['held_out_samples']} samples) held out; always answering the training part's most "
