@@ -8,29 +8,44 @@ import pytest
 from mimictouch_drake.cli import main
 from mimictouch_drake.data.dataset import read_dataset
 from mimictouch_drake.demos.collect import RESET_TIME_S
-from mimictouch_drake.demos.teleop import CollectTeleopDemo
 from mimictouch_drake.scenario import LoadScenario
 
 
-def _demo(source, seed, scenario_file, name="Default"):
-    scenario = LoadScenario(filename=scenario_file, scenario_name=name)
-    return CollectTeleopDemo(source, scenario, scenario_name=name, seed=seed)
+@pytest.fixture(scope="module")
+def table_1(tmp_path_factory, scenario_file):
+    """{source: (its `Collect` report, its trajectories)}: 4 demos from each of the three sources
+    on Default, seeds 0-3 (the human's of the paper's quality mix), as `collect` writes them."""
+    from mimictouch_drake.demos.collect import PAPER_MIX, Collect
+    from mimictouch_drake.demos.human.config import HumanDemoConfig
+
+    scenario = LoadScenario(filename=scenario_file, scenario_name="Default")
+    folder = tmp_path_factory.mktemp("table_1")
+    sets = {}
+    for source in ("human", "handguided", "spacemouse"):
+        report = Collect(source, scenario, scenario_name="Default", n=4, seed=0,
+                         out=folder / f"{source}.h5", human=HumanDemoConfig(**PAPER_MIX),
+                         progress=False).asdict()
+        sets[source] = report, read_dataset(folder / f"{source}.h5", load_raw=False)
+    return sets
 
 
 @pytest.mark.slow
-def test_hand_guiding_is_faster_than_the_spacemouse_and_both_record_at_5_hz(scenario_file):
-    mouse = [_demo("spacemouse", s, scenario_file) for s in (0, 1)]
-    hand = [_demo("handguided", s, scenario_file) for s in (0, 1)]
-    assert max(d.sim_time_s for d in hand) < min(d.sim_time_s for d in mouse)
-    for d in mouse + hand:
-        t = d.trajectory.time
-        assert np.allclose(np.diff(t), 0.2)
-        assert d.trajectory.rate_hz == 5.0
-        assert d.trajectory.outcome == ("success" if d.usable else
-                                        "suboptimal" if d.success else "failure")
-        assert d.usable == (d.success and d.sim_time_s * 5 <= 100 + 1e-9)
+def test_hand_guiding_is_faster_than_the_spacemouse_and_both_record_at_5_hz(table_1):
+    first_two = {source: [t for t in table_1[source][1] if t.seed in (0, 1)]
+                 for source in ("handguided", "spacemouse")}
+    mouse, hand = first_two["spacemouse"], first_two["handguided"]
+    assert len(mouse) == len(hand) == 2
+    assert max(t.time[-1] for t in hand) < min(t.time[-1] for t in mouse)
+    for t in mouse + hand:
+        assert np.allclose(np.diff(t.time), 0.2)
+        assert t.rate_hz == 5.0
+        # Usable: a success within 100 actions at 5 Hz; a longer success is "suboptimal".
+        actions = len(t) - 1
+        assert t.outcome in ("success", "suboptimal", "failure")
+        assert actions <= 100 if t.outcome == "success" else True
+        assert actions > 100 if t.outcome == "suboptimal" else True
         # Actions reproduce the recorded poses (the convention of actions.py).
-        assert np.allclose(d.trajectory.action[-1], 0.0)
+        assert np.allclose(t.action[-1], 0.0)
 
 
 def test_hand_guiding_feels_the_rim_and_the_spacemouse_does_not(scenario_file):
@@ -76,20 +91,15 @@ def test_collect_command_writes_a_dataset_and_reports(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_throughput_ranks_as_in_the_papers_table_1(scenario_file):
+def test_throughput_ranks_as_in_the_papers_table_1(table_1):
     """Human > hand-guided > SpaceMouse, in usable trajectories per hour and in usable share
     (the paper: 104 > 44 > 19 per hour, 83% > 59% > 38%), on the same seeds."""
-    from mimictouch_drake.demos.collect import PAPER_MIX, Collect
-    from mimictouch_drake.demos.human.config import HumanDemoConfig
-
-    scenario = LoadScenario(filename=scenario_file, scenario_name="Default")
-    reports = {source: Collect(source, scenario, scenario_name="Default", n=4, seed=0,
-                               human=HumanDemoConfig(**PAPER_MIX), progress=False).asdict()
-               for source in ("human", "handguided", "spacemouse")}
+    reports = {source: report for source, (report, _) in table_1.items()}
     for source, report in reports.items():  # each source with its own reset, from Table 1
         assert report["reset_time_s"] == RESET_TIME_S[source]
         assert report["sim_hours"] * 3600 == pytest.approx(
             report["demo_time_s"] + report["n"] * RESET_TIME_S[source])
+        assert report["usable"] == sum(t.outcome == "success" for t in table_1[source][1])
     assert RESET_TIME_S["human"] < RESET_TIME_S["handguided"] < RESET_TIME_S["spacemouse"]
     rate = [reports[s]["traj_per_hour"] for s in ("human", "handguided", "spacemouse")]
     share = [reports[s]["usable_share"] for s in ("human", "handguided", "spacemouse")]
