@@ -186,7 +186,7 @@ def test_evaluate_encoders_compares_trained_random_and_raw_features(encoders, de
     r = ev.report
     labelled = sum(int(np.sum(t.phase >= 0)) for t in demos)
     assert r["labelled_samples"] == labelled == len(ev.phase)
-    assert r["encoders"] == "random-cpu-1" and r["random_encoders"] == "random-cpu-0"
+    assert r["encoders"] == trained.identity and r["random_encoders"] == "random-cpu-0"
     assert len(r["held_out_trajectories"]) == 2
     for name in FEATURES:
         assert 0.0 <= r[f"{name}_accuracy"] <= 1.0
@@ -208,6 +208,9 @@ def test_evaluate_encoders_compares_trained_random_and_raw_features(encoders, de
                                rtol=1e-5, atol=1e-6)
     assert not np.allclose(ev.features["random_audio"][:n], random.embed_audio(windows), atol=1e-3)
     assert random.audio_stats == SpectrogramStats()  # the baseline itself is left as it was
+    # Other embeddings, another identity: a library keyed by it cannot pass for random-cpu-0's.
+    assert random.with_audio_stats(trained.audio_stats).identity == \
+        "random-cpu-0+audio_stats(-6,2.5)" != random.identity
     assert np.array_equal(ev.phase[:n], demos[0].phase[first])
 
 

@@ -234,6 +234,7 @@ def evaluate_encoders(trajectories: list[Trajectory], encoders: Encoders,
             f"{random_encoders.tactile_dim}, audio {random_encoders.audio_dim}), the evaluated "
             f"encoders ({encoders.identity}) (tactile {encoders.tactile_dim}, audio "
             f"{encoders.audio_dim}): the baseline must be of the same profile")
+    random_identity = random_encoders.identity  # what the report names (its weights)
     random_encoders = random_encoders.with_audio_stats(encoders.audio_stats)
     parts = {name: [] for name in FEATURES}
     for traj, keep in zip(trajectories, indices):  # one trajectory's samples at a time
@@ -254,7 +255,7 @@ def evaluate_encoders(trajectories: list[Trajectory], encoders: Encoders,
     evaluation = evaluate_features(features, phase.astype(np.int64), trajectory, k=k,
                                    held_out_share=held_out_share, seed=seed)
     evaluation.report.update({"encoders": encoders.identity, "profile": encoders.profile,
-                              "random_encoders": random_encoders.identity,
+                              "random_encoders": random_identity,
                               "audio_statistics": [encoders.audio_stats.mean,
                                                    encoders.audio_stats.std],
                               "trajectories": len(trajectories),

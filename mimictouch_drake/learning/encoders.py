@@ -159,9 +159,12 @@ class Encoders:
     def with_audio_stats(self, audio_stats: SpectrogramStats) -> "Encoders":
         """The same networks (shared, not copied) with another pre-normalization of the
         log-mels: a random baseline given a trained encoder's statistics differs from it by the
-        weights alone."""
+        weights alone. Its audio embeddings differ, so its identity does too (a library keyed by
+        it is refused with the plain encoders; `save` and `load` give it a file's identity)."""
         other = copy.copy(self)
         other.audio_stats = audio_stats
+        other.identity = (f"{self.identity}+audio_stats({audio_stats.mean:.9g},"
+                          f"{audio_stats.std:.9g})")
         return other
 
     @classmethod
