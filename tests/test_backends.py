@@ -113,6 +113,36 @@ def test_leaving_the_local_results_early_stops_the_jobs_still_running(tmp_path):
     assert not (tmp_path / "ended").exists()
 
 
+def _where(folder: Path, job: int) -> dict:
+    return {"cwd": os.getcwd(), "mark": os.environ.get("MIMICTOUCH_POOL_MARK"),
+            "server": os.getppid(), "preloaded": "mimictouch_drake.eval.rollouts" in sys.modules}
+
+
+def test_local_workers_fork_from_one_preloaded_server_in_the_pools_directory_and_environment(
+        tmp_path, monkeypatch):
+    """A later pool's workers start at once (the fork server imported Drake, torch and the worker
+    modules), yet each sees the directory and environment of when its pool opened."""
+    from mimictouch_drake.backends.local import StartMethod
+
+    if StartMethod() != "forkserver":
+        pytest.skip("this platform has no fork server: the workers are spawned")
+    with LocalBackend().pool(_folder, str(tmp_path), workers=2) as pool:
+        first = pool.map(_where, range(2))
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MIMICTOUCH_POOL_MARK", "second pool")
+    start = time.perf_counter()
+    with LocalBackend().pool(_folder, str(tmp_path), workers=2) as pool:
+        second = pool.map(_where, range(2))
+    seconds = time.perf_counter() - start
+    assert [r["cwd"] for r in second] == [str(tmp_path)] * 2
+    assert [r["mark"] for r in second] == ["second pool"] * 2
+    assert all(r["mark"] is None for r in first) and all(r["cwd"] != str(tmp_path) for r in first)
+    assert {r["server"] for r in first + second} != {os.getpid()}  # forked by the server
+    assert len({r["server"] for r in first + second}) == 1
+    assert all(r["preloaded"] for r in first + second)
+    assert seconds < 1.5, f"a second pool took {seconds:.2f} s to run two jobs"  # spawned: 3-4 s
+
+
 def test_asking_for_ray_without_ray_installed_says_how_to_install_it(tmp_path, monkeypatch,
                                                                      capsys):
     from mimictouch_drake.backends.factory import MakeBackend

@@ -245,19 +245,20 @@ def _live(pid: int) -> bool:
 
 
 def _workers(pid: int) -> set[int]:
-    """Live multiprocessing workers whose parent is `pid` (from /proc)."""
+    """Live multiprocessing workers of process `pid` (from /proc): its spawned children, or the
+    children of its fork server (a forked worker keeps the server's command line)."""
     from pathlib import Path
 
-    found = set()
+    info = {}
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
             fields = stat.read_text().rsplit(")", 1)[1].split()
-            cmdline = (stat.parent / "cmdline").read_bytes()
+            info[int(stat.parent.name)] = (int(fields[1]), (stat.parent / "cmdline").read_bytes())
         except OSError:
             continue
-        if int(fields[1]) == pid and b"spawn_main" in cmdline and _live(int(stat.parent.name)):
-            found.add(int(stat.parent.name))
-    return found
+    servers = {p for p, (parent, cmd) in info.items() if parent == pid and b"forkserver" in cmd}
+    return {p for p, (parent, cmd) in info.items() if _live(p) and (
+        (parent == pid and b"spawn_main" in cmd) or parent in servers)}
 
 
 @pytest.mark.slow

@@ -1,5 +1,13 @@
-"""The local backend: worker processes on this machine (spawned, each building its state once at
-its first job), or this process itself for one worker.
+"""The local backend: worker processes on this machine (each building its state once at its first
+job), or this process itself for one worker.
+
+Where the platform has it (Linux, macOS), the workers are forked from multiprocessing's fork
+server, a clean process started once per program that imports `PRELOAD` (Drake, torch and the
+worker modules) when the first pool opens: a later pool's workers start in a few hundredths of a
+second instead of the 3-4 s a spawned worker spends importing (`benchmarks/pool_start.py`), which
+the pipeline, the paper run and the tests pay once per evaluation. Each worker takes its parent's
+working directory and environment as they are when its pool opens, as a spawned one would.
+Elsewhere they are spawned.
 
 At most one job per worker is in flight, so when a worker process dies (the executor then fails
 every job in flight with BrokenProcessPool) the jobs lost are the ones that were running: they
@@ -23,11 +31,33 @@ from typing import Any
 from mimictouch_drake.backends.backend import (Backend, KeepRandomState, PrepareWorkerProcess,
                                                Run, Setup, TimedRun, WorkerPool)
 
+# What the fork server imports before it forks a worker: what every pool's setup imports.
+PRELOAD = ("torch", "pydrake.all", "mimictouch_drake.eval.rollouts",
+           "mimictouch_drake.demos.collect", "mimictouch_drake.rl.collect")
+
 # In a worker process: its pool's setup, payload and files, and the state once built.
 _worker: dict = {}
 
 
-def _init_worker(setup: Setup, payload: Any, files: dict[str, str]) -> None:
+def StartMethod() -> str:
+    """The start method of the workers: 'forkserver' where the platform has it, else 'spawn'."""
+    return "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+
+
+def _context():
+    context = multiprocessing.get_context(StartMethod())
+    if context.get_start_method() == "forkserver":
+        # "__main__" first: a script's own setup functions unpickle in the workers as in spawn
+        context.set_forkserver_preload(["__main__", *PRELOAD])
+    return context
+
+
+def _init_worker(setup: Setup, payload: Any, files: dict[str, str], cwd: str,
+                 environ: dict[str, str]) -> None:
+    # the fork server's directory and environment are those of when it started: take the pool's
+    os.chdir(cwd)
+    os.environ.clear()
+    os.environ.update(environ)
     PrepareWorkerProcess()
     _worker.clear()
     _worker.update(setup=setup, payload=payload, files=files)
@@ -42,7 +72,7 @@ def _run_job(run: Run, job: Any) -> tuple[Any, float]:
 
 
 class LocalPool(WorkerPool):
-    """`workers` spawned processes, or this process when `workers` is 1."""
+    """`workers` worker processes, or this process when `workers` is 1."""
 
     def __init__(self, setup: Setup, payload: Any, *, files: dict[str, str], workers: int,
                  describe: Callable[[Any], str] | None = None):
@@ -64,9 +94,9 @@ class LocalPool(WorkerPool):
         return False
 
     def _new_executor(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_init_worker,
-                                   initargs=(self.setup, self.payload, self.files))
+        return ProcessPoolExecutor(self.workers, mp_context=_context(), initializer=_init_worker,
+                                   initargs=(self.setup, self.payload, self.files, os.getcwd(),
+                                             dict(os.environ)))
 
     def _stop(self, *, terminate: bool) -> None:
         executor, self._executor = self._executor, None

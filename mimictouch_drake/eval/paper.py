@@ -100,7 +100,7 @@ FULL = PaperSize("full", _pipeline.FULL, mulsa_epochs=None, source_demos=20, sou
 QUICK = PaperSize(
     "quick", _pipeline.QUICK,  # the encoders' retrieval needs two test demos
     mulsa_epochs=1, source_demos=2, source_rollouts=1, ablation_rollouts=1, openloop_demos=2,
-    generalization_n=1, generalization_columns=("Tilt 10", "Two-stage", "Assem"))
+    generalization_n=1, generalization_columns=("Tilt 10", "Assem"))
 
 
 def _GeneralizationColumns(size: PaperSize):
