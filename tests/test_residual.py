@@ -116,6 +116,42 @@ def test_the_observation_holds_the_tick_s_inputs_the_offline_action_and_the_appl
                                rtol=1e-6)
 
 
+def test_whitened_components_give_the_embeddings_unit_variance_over_their_keys():
+    """The observation's embedding parts as whitened principal components: over the keys they
+    were computed from, each component has mean 0 and variance 1 and the components are
+    uncorrelated; the first component is the keys' direction of largest spread."""
+    from mimictouch_drake.policies.residual.observation import WhitenedDirections
+
+    rng = np.random.default_rng(3)
+    spread = np.array([0.02, 0.01, 0.003, 0.0005] + [1e-5] * 4)  # tiny, like the embeddings
+    y_T = rng.normal(size=(300, 8)) * spread
+    y_A = rng.normal(size=(300, 8)) * spread[::-1]
+    X = [RigidTransform(RollPitchYaw(np.pi, 0.01 * i % 0.05, 0.0), [0.5 + 0.001 * i, 0.0, 0.2])
+         for i in range(300)]
+    full = ObservationNormalizer.from_samples(y_T, y_A, [x.GetAsMatrix4() for x in X])
+    pca = ObservationNormalizer.from_samples(y_T, y_A, [x.GetAsMatrix4() for x in X],
+                                             components=3)
+    assert full.size == 8 + 8 + 6 + 12 and pca.size == 3 + 3 + 6 + 12
+    features = np.array([pca.features(t, a, x) for t, a, x in zip(y_T, y_A, X)])
+    parts = features[:, :6]
+    np.testing.assert_allclose(parts.mean(axis=0), 0.0, atol=1e-9)
+    np.testing.assert_allclose(np.cov(parts[:, :3].T), np.eye(3), atol=1e-9)
+    np.testing.assert_allclose(np.cov(parts[:, 3:].T), np.eye(3), atol=1e-9)
+    assert abs(pca.tactile_basis[0, 0]) > 0.99 * np.linalg.norm(pca.tactile_basis[0])
+    assert abs(pca.audio_basis[0, 7]) > 0.99 * np.linalg.norm(pca.audio_basis[0])
+    # the pose part is the full normalizer's; the file round-trips
+    np.testing.assert_allclose(features[:, 6:], [full.features(t, a, x)[16:]
+                                                 for t, a, x in zip(y_T, y_A, X)])
+    again = ObservationNormalizer.from_dict(pca.to_dict())
+    np.testing.assert_allclose(again.features(y_T[5], y_A[5], X[5]), features[5])
+    # fewer keys than components: as many as their rank; nonsense is named
+    assert len(WhitenedDirections(y_T[:3], 16)) == 2
+    with pytest.raises(ValueError, match="components: must be an integer >= 1"):
+        WhitenedDirections(y_T, 0)
+    with pytest.raises(ValueError, match="tactile_basis: expected finite"):
+        ObservationNormalizer(**{**pca.to_dict(), "tactile_basis": np.ones((3, 5))})
+
+
 def test_bad_sizes_and_rates_are_named():
     normalizer = _normalizer()
     with pytest.raises(ValueError, match="actor takes 7 inputs"):

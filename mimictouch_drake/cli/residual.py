@@ -20,7 +20,7 @@ def _train_residual(args: argparse.Namespace) -> int:
     overrides = {k: getattr(args, k) for k in ("episodes_per_iteration", "seed_episodes",
                                                "eval_episodes", "eval_every", "batch_size",
                                                "updates_per_step", "critic_burn_in_updates",
-                                               "actor_learning_rate")
+                                               "actor_learning_rate", "embedding_components")
                  if getattr(args, k) is not None}
     config = TrainingConfig(seed=args.seed, **overrides)
     if args.graphviz:
@@ -34,7 +34,8 @@ def _train_residual(args: argparse.Namespace) -> int:
         library = DemoLibrary.load(args.library, encoders=encoders) if args.library else None
         if library is not None:
             env = ResidualEnv(scenario, encoders=encoders, library=library,
-                              normalizer=ObservationNormalizer.from_library(library))
+                              normalizer=ObservationNormalizer.from_library(
+                                  library, components=config.embedding_components))
             WriteDiagramPicture(env.diagram, args.graphviz)
     with open_backend(args) as backend:
         result = TrainResidual(scenario, encoders=args.encoders,
@@ -85,6 +86,9 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
                     help="first SAC updates that train the critics only (default 1000)")
     tr.add_argument("--actor_learning_rate", type=float,
                     help="the actor's learning rate (default: SAC's 3e-4, the critics' too)")
+    tr.add_argument("--embedding_components", type=int,
+                    help="observe each embedding as its first M whitened principal components "
+                    "over the library (default: the full normalized embeddings)")
     tr.add_argument("--reward_offset", type=float, default=0.0,
                     help="added to the reward of every unsuccessful step (default 0, the paper's "
                     "formula; -0.5 makes succeeding sooner pay more: README, Residual SAC)")

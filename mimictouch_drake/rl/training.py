@@ -91,6 +91,9 @@ class TrainingConfig:
     eval_every: int = 20
     # Seed of SAC's initialization and sampling and of the episodes' start and noise seeds.
     seed: int = 0
+    # Each embedding observed as its first M whitened principal components over the library (or
+    # the base's calibration rollout); None: the full normalized embeddings (observation.py).
+    embedding_components: int | None = None
 
     def __post_init__(self):
         self.validate()
@@ -115,6 +118,10 @@ class TrainingConfig:
                              f"{self.actor_learning_rate}")
         if not 0 < self.gamma <= 1:
             raise ValueError(f"training.gamma: must be in (0, 1], got {self.gamma}")
+        if self.embedding_components is not None and (
+                isinstance(self.embedding_components, bool) or self.embedding_components < 1):
+            raise ValueError("training.embedding_components: must be >= 1 or None, got "
+                             f"{self.embedding_components}")
         if not self.hidden or min(self.hidden) < 1:
             raise ValueError(f"training.hidden: expected layer sizes >= 1, got {self.hidden}")
 
@@ -255,8 +262,8 @@ def ResolveDevice(device: str) -> str:
     return device
 
 
-def CalibrateNormalizer(scenario: Scenario, encoders: str, *,
-                        seed: int = 0) -> ObservationNormalizer:
+def CalibrateNormalizer(scenario: Scenario, encoders: str, *, seed: int = 0,
+                        components: int | None = None) -> ObservationNormalizer:
     """The normalization for a base without a library: from one rollout of the base alone
     (ObservationNormalizer.from_samples of what the residual observed)."""
     from pydrake.common.yaml import yaml_dump_typed
@@ -283,7 +290,8 @@ def CalibrateNormalizer(scenario: Scenario, encoders: str, *,
         done = terminated or truncated
     return ObservationNormalizer.from_samples([s["y_T"] for s in samples],
                                               [s["y_A"] for s in samples],
-                                              [s["X_WE"] for s in samples])
+                                              [s["X_WE"] for s in samples],
+                                              components=components)
 
 
 def _write_curve(out: Path, rows: list[dict]) -> None:
@@ -450,9 +458,11 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
         _check_settings(checkpoint_path, saved["settings"], settings)
         normalizer = ObservationNormalizer.from_dict(saved["normalizer"])
     elif library is not None:
-        normalizer = ObservationNormalizer.from_library(DemoLibrary.load(library, encoders=enc))
+        normalizer = ObservationNormalizer.from_library(DemoLibrary.load(library, encoders=enc),
+                                                        components=config.embedding_components)
     else:
-        normalizer = CalibrateNormalizer(scenario, encoders, seed=config.seed)
+        normalizer = CalibrateNormalizer(scenario, encoders, seed=config.seed,
+                                         components=config.embedding_components)
     del enc
 
     model = _make_sac(config, normalizer.size, device)
