@@ -274,6 +274,38 @@ def test_critic_burn_in_moves_the_critics_and_leaves_the_actor_as_it_was():
     assert float(model.actor.mu.bias.detach().abs().max()) > 0.0
 
 
+def _sloped_model(pull: float):
+    """A SAC model whose replay buffer rewards +x residuals: reward = u_x, so the critics learn a
+    slope in the action that the actor climbs."""
+    from mimictouch_drake.rl.training import TrainingConfig, _make_sac
+
+    model = _make_sac(TrainingConfig(hidden=[32], residual_pull=pull, gamma=0.5), 8, "cpu")
+    rng = np.random.default_rng(0)
+    for _ in range(512):
+        obs = rng.normal(size=(1, 8)).astype(np.float32)
+        u = rng.uniform(-1, 1, (1, 6)).astype(np.float32)
+        model.replay_buffer.add(obs, obs, u, np.array([u[0, 0]]), np.array([False]), [{}])
+    model.train(gradient_steps=300, batch_size=64)
+    obs = torch.as_tensor(rng.normal(size=(256, 8)).astype(np.float32))
+    with torch.no_grad():
+        return torch.tanh(model.actor.mu(model.actor.latent_pi(obs))).numpy()
+
+
+def test_the_pull_toward_the_base_keeps_the_residual_small_against_a_weak_slope():
+    """Without the pull the actor follows the critics' slope to a large +x residual; with it the
+    residual settles where the slope (about 1 per unit of u_x here) meets the pull, nearer zero,
+    and the other components stay near zero."""
+    free, pulled = _sloped_model(0.0), _sloped_model(4.0)
+    print(free.mean(axis=0), pulled.mean(axis=0))
+    assert free[:, 0].mean() > 0.5  # the slope is learned and climbed
+    assert 0.0 < pulled[:, 0].mean() < 0.5 * free[:, 0].mean()
+    assert np.abs(pulled[:, 1:]).mean() < np.abs(free[:, 1:]).mean()
+    with pytest.raises(ValueError, match="residual_pull"):
+        from mimictouch_drake.rl.training import TrainingConfig
+
+        TrainingConfig(residual_pull=-1.0)
+
+
 # The learning test's settings: Shift (40 actions, the scripted base, random-cpu-0 encoders,
 # reward offset -0.5, exploration std 0.3, 1000 critic-only updates first, 2 seed episodes, 4 new
 # episodes per iteration). Measured with the episode loops on the policy's ticks, the

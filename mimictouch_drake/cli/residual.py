@@ -20,7 +20,8 @@ def _train_residual(args: argparse.Namespace) -> int:
     overrides = {k: getattr(args, k) for k in ("episodes_per_iteration", "seed_episodes",
                                                "eval_episodes", "eval_every", "batch_size",
                                                "updates_per_step", "critic_burn_in_updates",
-                                               "actor_learning_rate", "embedding_components")
+                                               "actor_learning_rate", "embedding_components",
+                                               "residual_pull")
                  if getattr(args, k) is not None}
     config = TrainingConfig(seed=args.seed, **overrides)
     if args.graphviz:
@@ -86,6 +87,9 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
                     help="first SAC updates that train the critics only (default 1000)")
     tr.add_argument("--actor_learning_rate", type=float,
                     help="the actor's learning rate (default: SAC's 3e-4, the critics' too)")
+    tr.add_argument("--residual_pull", type=float,
+                    help="weight of the actor's pull toward the zero residual, in returns "
+                    "(default 0: SAC's own actor loss)")
     tr.add_argument("--embedding_components", type=int,
                     help="observe each embedding as its first M whitened principal components "
                     "over the library (default: the full normalized embeddings)")

@@ -91,6 +91,10 @@ class TrainingConfig:
     eval_every: int = 20
     # Seed of SAC's initialization and sampling and of the episodes' start and noise seeds.
     seed: int = 0
+    # The actor's pull toward the zero residual (the base policy's own action): this weight times
+    # the mean squared squashed mean action is added to the actor's loss, in the critics' units
+    # (returns); 0: SAC's own actor loss.
+    residual_pull: float = 0.0
     # Each embedding observed as its first M whitened principal components over the library (or
     # the base's calibration rollout); None: the full normalized embeddings (observation.py).
     embedding_components: int | None = None
@@ -110,6 +114,8 @@ class TrainingConfig:
             raise ValueError("training.seed_episodes, seed, eval_seed_start: must be >= 0")
         if not (self.updates_per_step >= 0 and math.isfinite(self.updates_per_step)):
             raise ValueError(f"training.updates_per_step: must be >= 0, got {self.updates_per_step}")
+        if not (math.isfinite(self.residual_pull) and self.residual_pull >= 0):
+            raise ValueError(f"training.residual_pull: must be >= 0, got {self.residual_pull}")
         for name in ("learning_rate", "tau", "initial_std"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"training.{name}: must be > 0, got {getattr(self, name)}")
@@ -232,7 +238,27 @@ def _make_sac(config: TrainingConfig, obs_size: int, device: str):
         model.actor.mu.bias.zero_()
         model.actor.log_std.weight.zero_()
         model.actor.log_std.bias.fill_(math.log(config.initial_std))
+    if config.residual_pull > 0:
+        PullTowardTheBase(model.actor, config.residual_pull)
     return model
+
+
+def PullTowardTheBase(actor, weight: float) -> None:
+    """Adds weight * mean(tanh(mean action)^2), over the batch and the six components, to the
+    loss of every backward pass through the actor's mean layer: a gradient on that layer's
+    output, added where it is computed with gradients. In SAC's update that is the actor's loss
+    alone (the entropy coefficient's loss detaches the log-probability, the critics' targets run
+    without gradients), so the deterministic residual is pulled toward zero, the base policy's
+    action, unless the critics' slope in the action outweighs the pull."""
+    def on_forward(module, inputs, output):
+        if output.requires_grad:
+            def pulled(grad):
+                t = torch.tanh(output.detach())
+                return grad + weight * 2.0 * t * (1.0 - t * t) / output.numel()
+
+            output.register_hook(pulled)
+
+    actor.mu.register_forward_hook(on_forward)
 
 
 def _TrainCriticsOnly(model, updates: int, batch_size: int) -> None:
