@@ -243,7 +243,7 @@ def _make_sac(config: TrainingConfig, obs_size: int, device: str):
     return model
 
 
-def PullTowardTheBase(actor, weight: float) -> None:
+def PullTowardTheBase(actor: torch.nn.Module, weight: float) -> None:
     """Adds weight * mean(tanh(mean action)^2), over the batch and the six components, to the
     loss of every backward pass through the actor's mean layer: a gradient on that layer's
     output, added where it is computed with gradients. In SAC's update that is the actor's loss
