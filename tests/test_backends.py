@@ -143,6 +143,54 @@ def test_local_workers_fork_from_one_preloaded_server_in_the_pools_directory_and
     assert seconds < 1.5, f"a second pool took {seconds:.2f} s to run two jobs"  # spawned: 3-4 s
 
 
+_OWNER_SCRIPT = """
+import os, sys, time
+from pathlib import Path
+
+
+def setup(folder, files):
+    return folder
+
+
+def sleep(folder, job):
+    Path(folder, f"worker{job}").write_text(str(os.getpid()))
+    time.sleep(120)
+    return job
+
+
+if __name__ == "__main__":
+    from mimictouch_drake.backends.local import LocalBackend
+
+    with LocalBackend().pool(setup, sys.argv[1], workers=2) as pool:
+        pool.map(sleep, range(2))
+"""
+
+
+@pytest.mark.slow
+def test_local_workers_end_soon_after_their_pool_s_owner_is_killed_outright(tmp_path):
+    """SIGKILL gives the owner no chance to stop its workers: they end by themselves within a
+    few seconds, and so does the fork server they kept alive."""
+    script = tmp_path / "owner.py"
+    script.write_text(_OWNER_SCRIPT)
+    owner = subprocess.Popen([sys.executable, str(script), str(tmp_path)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 90
+    files = [tmp_path / "worker0", tmp_path / "worker1"]
+    while not all(f.exists() for f in files) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert all(f.exists() for f in files), "the workers never ran their jobs"
+    time.sleep(0.2)
+    workers = {int(f.read_text()) for f in files}
+    server = {int(Path(f"/proc/{w}/stat").read_text().rsplit(")", 1)[1].split()[1])
+              for w in workers}
+    owner.kill()
+    owner.wait(timeout=10)
+    deadline = time.monotonic() + 10
+    while (workers | server) & _all_live() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not (workers | server - {os.getpid()}) & _all_live(), "processes outlived the owner"
+
+
 def test_asking_for_ray_without_ray_installed_says_how_to_install_it(tmp_path, monkeypatch,
                                                                      capsys):
     from mimictouch_drake.backends.factory import MakeBackend

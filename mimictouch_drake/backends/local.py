@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
@@ -53,14 +54,29 @@ def _context():
 
 
 def _init_worker(setup: Setup, payload: Any, files: dict[str, str], cwd: str,
-                 environ: dict[str, str]) -> None:
+                 environ: dict[str, str], owner: int) -> None:
     # the fork server's directory and environment are those of when it started: take the pool's
     os.chdir(cwd)
     os.environ.clear()
     os.environ.update(environ)
+    threading.Thread(target=_end_with, args=(owner,), daemon=True).start()
     PrepareWorkerProcess()
     _worker.clear()
     _worker.update(setup=setup, payload=payload, files=files)
+
+
+def _end_with(owner: int) -> None:
+    """Ends this worker within a second of the process that opened its pool (a forked worker's
+    parent is the fork server): a pool whose owner was killed outright (SIGKILL, or a signal
+    without a handler) leaves no workers behind, nor the server they keep alive."""
+    while True:
+        time.sleep(1.0)
+        try:
+            os.kill(owner, 0)
+        except ProcessLookupError:
+            os._exit(1)
+        except PermissionError:  # the pid is someone else's now: the owner has ended
+            os._exit(1)
 
 
 def _run_job(run: Run, job: Any) -> tuple[Any, float]:
@@ -96,7 +112,7 @@ class LocalPool(WorkerPool):
     def _new_executor(self) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(self.workers, mp_context=_context(), initializer=_init_worker,
                                    initargs=(self.setup, self.payload, self.files, os.getcwd(),
-                                             dict(os.environ)))
+                                             dict(os.environ), os.getpid()))
 
     def _stop(self, *, terminate: bool) -> None:
         executor, self._executor = self._executor, None
