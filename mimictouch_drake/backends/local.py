@@ -73,9 +73,7 @@ def _end_with(owner: int) -> None:
         time.sleep(1.0)
         try:
             os.kill(owner, 0)
-        except ProcessLookupError:
-            os._exit(1)
-        except PermissionError:  # the pid is someone else's now: the owner has ended
+        except (ProcessLookupError, PermissionError):  # gone, or its pid is someone else's
             os._exit(1)
 
 
