@@ -10,6 +10,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from mimictouch_drake.data.dataset import write_dataset
 from mimictouch_drake.eval.knn_trace import (PhaseMoments, ReadLibraryDemos, TraceCsv,
                                              TraceKnnRollout, WritePhaseFrames, WriteTracePlot)
+from mimictouch_drake.eval.paper_figures import WriteSettingFrames
 from mimictouch_drake.eval.rollouts import RunRollout
 from mimictouch_drake.policies.factory import LoadEncoders, PolicySpec
 from mimictouch_drake.policies.knn.keys import MODALITIES
@@ -51,7 +52,8 @@ def test_the_trace_is_what_the_policy_saw_and_chose_split_by_input(tmp_path, sce
     scenario = LoadScenario(filename=scenario_file, scenario_name="Default",
                             scenario_text="{controller: {max_actions: 10}}")
 
-    trace = TraceKnnRollout(scenario, library_path, "random-cpu-0", 4, demos_path=demos_path)
+    trace = TraceKnnRollout(scenario, library_path, "random-cpu-0", 4, demos_path=demos_path,
+                            keep_audio=True)
 
     # Tracing changes nothing: the same outcome (and neighbour serials) as a plain rollout.
     plain = RunRollout(scenario, PolicySpec("knn", library=str(library_path),
@@ -79,10 +81,14 @@ def test_the_trace_is_what_the_policy_saw_and_chose_split_by_input(tmp_path, sce
         # The neighbours' phases are the demos' ground truth at those samples.
         assert list(t.neighbour_phases) == [demos[i].phase[s]
                                             for i, s in zip(t.trajectories, t.serials)]
-    # The recorded frame is the one the policy embedded at that tick.
+    # The recorded frame and audio window are the ones the policy embedded at that tick.
+    assert trace.audio.shape == (len(trace.ticks), 22050)
     for k in (0, 5, len(trace.ticks) - 1):
         y_T = encoders.embed_tactile(trace.images[k][None])[0]
         np.testing.assert_allclose(y_T / library.scales["tactile"], trace.ticks[k].query["tactile"],
+                                   rtol=1e-5, atol=1e-6)
+        y_A = encoders.embed_audio(trace.audio[k][None])[0]
+        np.testing.assert_allclose(y_A / library.scales["audio"], trace.ticks[k].query["audio"],
                                    rtol=1e-5, atol=1e-6)
     # The peg starts above the hole, away from it, and out of contact.
     first = trace.ticks[0]
@@ -92,7 +98,8 @@ def test_the_trace_is_what_the_policy_saw_and_chose_split_by_input(tmp_path, sce
     assert len(lines) == len(trace.ticks) + 1 and lines[0].startswith("tick,time_s,phase")
     WriteTracePlot(trace, tmp_path / "trace.png")
     WritePhaseFrames([trace], demos[1], 1, demos, tmp_path / "frames.png")
-    for name in ("trace.png", "frames.png"):
+    WriteSettingFrames(trace, "Default", tmp_path / "setting.png")
+    for name in ("trace.png", "frames.png", "setting.png"):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
     # A dataset that is not the library's is refused, naming the trajectory.

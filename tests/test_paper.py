@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from mimictouch_drake.eval.paper import (ABLATION, FULL, QUICK, SOURCES, ExpectedSeconds,
-                                         PaperReport, RolloutCounts, RunPaper)
+from mimictouch_drake.eval.paper import (ABLATION, FULL, QUICK, SOURCES, STAGES,
+                                         ExpectedSeconds, PaperReport, RolloutCounts, RunPaper)
 from mimictouch_drake.eval.pipeline import POLICIES, SuccessCell
 from mimictouch_drake.scenario import LoadScenario
 from mimictouch_drake.statistics import FisherExactP, WilsonInterval
@@ -43,7 +43,11 @@ def test_the_report_puts_the_papers_numbers_beside_ours_with_intervals_and_p_val
                                                   "usable_share": 0.0}, "success": None}},
         "ablation": {m: {"mse": 0.1 * (i + 1), "success": _summary(i, 25)}
                      for i, m in enumerate(ABLATION)},
-        "generalization": None}
+        "generalization": None,
+        "sources_rl": {"last": {"human": {"successes": 20, "n": 25, "wall_hours": 1.0,
+                                          "episodes": 300, "knn_success_rate": 0.4}},
+                       "figure": "sources/learning_curves.png"},
+        "figures": [{"file": "knn_distances.png", "caption": "Distances along a rollout"}]}
     text = PaperReport(numbers)
     assert "(full size)" in text and "Quick size" not in text
     assert "| pipeline | 3600 s | t1 |" in text and "| sources | not run | - |" in text
@@ -63,7 +67,14 @@ def test_the_report_puts_the_papers_numbers_beside_ours_with_intervals_and_p_val
     assert "| T+A | 0.400 | 0.21 | " in text and text.count("| T+A |") == 1
     assert "## Generalization (Table 2)\n\nnot run" in text
     assert "![pipeline/rl/learning_curve.png](pipeline/rl/learning_curve.png)" in text
-    assert "per-source residual RL learning curves on one plot (issue 16, item 2): not run" in text
+    assert (f"| Human (MimicTouch) | {SuccessCell(_summary(20, 25))} | 1.00 h, 300 episodes | "
+            "40% | 22/25 (88%) |") in text
+    assert "| SpaceMouse (teleoperation) | not run (no library) | | | 8/25 (32%) |" in text
+    assert "![RL fine-tuning per source](sources/learning_curves.png)" in text
+    assert ("### Residual RL per source (the paper's fine-tuning figure)\n\nnot run"
+            in PaperReport({**numbers, "sources_rl": None}))
+    assert "![Distances along a rollout](figures/knn_distances.png)" in text
+    assert "## Figures\n\nnot run" in PaperReport({**numbers, "figures": None})
 
 
 def test_the_full_size_runs_the_papers_rollout_counts_and_its_estimate_fits_a_night():
@@ -171,7 +182,33 @@ def CheckReport(out: Path, size=QUICK) -> None:
             s = _summary(sum(x["success"] == "True" for x in rows), len(rows))
             assert (f"{s['successes']}/{s['n']} ({100 * s['success_rate']:.0f}%, 95% "
                     f"{100 * s['ci_low']:.0f}-{100 * s['ci_high']:.0f}%)") in line
+    # the residual per source: the last row of each curve in the table, and the plot
+    assert (out / "sources" / "learning_curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for source in SOURCES:
+        rl = (pipe if source == "human" else out / "sources" / source) / "rl"
+        line = next(x for x in report.splitlines()
+                    if x.startswith(f"| {SOURCE_LABELS[source]} |") and " h, " in x
+                    or x.startswith(f"| {SOURCE_LABELS[source]} | not run (no library)"))
+        if (rl / "learning_curve.csv").exists():
+            with open(rl / "learning_curve.csv", newline="") as f:
+                last = list(csv.DictReader(f))[-1]
+            assert f"| {int(last['successes'])}/{int(last['n'])} (" in line
+            assert f"{float(last['wall_hours']):.2f} h, {int(last['episodes'])} episodes" in line
+        else:
+            assert not (out / "sources" / source / "library.npz").exists()
+    # the figures: each one listed is a PNG in the report, the action figure from the
+    # pipeline's kNN + residual rollouts, the frames of every simulated column's first setting
+    figures = json.loads((out / "figures" / "figures.json").read_text())
+    files = {f["file"] for f in figures}
+    assert {"knn_distances.png", "frames_nominal.png", "action_magnitudes.png"} <= files
+    for col in COLUMNS:
+        if col.name in manifest["columns"] and not col.not_simulated:
+            assert f"frames_{col.settings[0].key}.png" in files
+    for f in figures:
+        assert (out / "figures" / f["file"]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"![{f['caption']}](figures/{f['file']})" in report
     stages = json.loads((out / "stages.json").read_text())
+    assert list(stages) == list(STAGES)
     for name, info in stages.items():
         assert f"| {name} | {info['wall_time_s']:.0f} s | {info['finished']} |" in report
 

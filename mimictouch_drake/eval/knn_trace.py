@@ -100,6 +100,7 @@ class KnnTrace:
     ticks: list[KnnTick]
     outcome: RolloutOutcome
     images: np.ndarray | None = None  # (ticks, H, W, 3) uint8
+    audio: np.ndarray | None = None  # (ticks, window samples) float32, the window each tick heard
 
     def column(self, name: str) -> np.ndarray:
         """One tick attribute over the rollout, as an array."""
@@ -125,11 +126,13 @@ def _Privileged(episode: object, X_WF: object, peg_geometries: set, fixture_geom
 
 
 def TraceKnnRollout(scenario: Scenario, library_path: str | Path, encoders: str, seed: int, *,
-                    demos_path: str | Path | None = None, keep_images: bool = True) -> KnnTrace:
+                    demos_path: str | Path | None = None, keep_images: bool = True,
+                    keep_audio: bool = False) -> KnnTrace:
     """Runs the kNN rollout of `library_path` (built with `encoders`: a checkpoint directory or
     "random-<profile>-<seed>") from the start drawn with `seed` and returns its trace (module
     docstring). With `demos_path`, the library's demonstrations (trajectory id = index in the
     dataset, as `build-library` numbers them), each neighbour's ground-truth contact phase too.
+    `keep_images` / `keep_audio`: keep the tactile frame / the audio window of each tick.
     RuntimeError if re-asking the library from the recorded inputs does not give the
     neighbours the policy chose."""
     from mimictouch_drake.eval.rollouts import RolloutRunner
@@ -155,6 +158,7 @@ def TraceKnnRollout(scenario: Scenario, library_path: str | Path, encoders: str,
     period = 1.0 / s.controller.policy_rate
     policy = episode.diagram.GetSubsystemByName("controller").GetSubsystemByName("policy")
     image_port = policy.GetInputPort("tactile.image")
+    audio_port = policy.GetInputPort("audio.window")
     previous = []
 
     def on_query() -> dict:
@@ -162,9 +166,11 @@ def TraceKnnRollout(scenario: Scenario, library_path: str | Path, encoders: str,
                             previous[-1] if previous else None, period)
         previous.append(state["p_FB"])
         state["time_s"] = episode.context.get_time()
+        context = policy.GetMyContextFromRoot(episode.context)
         if keep_images:
-            context = policy.GetMyContextFromRoot(episode.context)
             state["image"] = np.array(image_port.Eval(context).data[:, :, :3])
+        if keep_audio:
+            state["audio"] = np.array(audio_port.Eval(context), np.float32)
         return state
 
     library.on_query = on_query
@@ -173,7 +179,7 @@ def TraceKnnRollout(scenario: Scenario, library_path: str | Path, encoders: str,
     keys = {m: library.normalized_keys(m) for m in MODALITIES}
     position_scale = library.scales["pose"] * library.pose_part_scales[0]
     ticks = []
-    images = []
+    images, audio = [], []
     for k, (y_T, y_A, X_WE, action, serials, ids, state) in enumerate(queries):
         q = library.query_keys(y_T, y_A, X_WE)
         rows, distances = library.neighbours(q)
@@ -184,6 +190,8 @@ def TraceKnnRollout(scenario: Scenario, library_path: str | Path, encoders: str,
                                "recorded inputs are not the ones the policy chose")
         if keep_images:
             images.append(state["image"])
+        if keep_audio:
+            audio.append(state["audio"])
         parts, nearest = {}, {}
         for m in MODALITIES:
             q32 = [q[m].astype(np.float32)]
@@ -200,7 +208,8 @@ def TraceKnnRollout(scenario: Scenario, library_path: str | Path, encoders: str,
     return KnnTrace(seed=int(seed), library=str(library_path), encoders=encoders,
                     weights=tuple(float(w) for w in library.weights), k=library.k,
                     hole_radius=hole_radius, ticks=ticks, outcome=outcome,
-                    images=np.stack(images) if keep_images and images else None)
+                    images=np.stack(images) if keep_images and images else None,
+                    audio=np.stack(audio) if keep_audio and audio else None)
 
 
 def _DemoPhases(demos_path: str | Path, library: DemoLibrary):
@@ -262,7 +271,8 @@ def WriteTraceCsv(trace: KnnTrace, path: str | Path) -> None:
     WriteAtomically(Path(path), TraceCsv(trace).encode())
 
 
-def _png(figure: object, path: str | Path) -> None:
+def WritePng(figure: object, path: str | Path) -> None:
+    """Saves a matplotlib figure as a PNG, atomically."""
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", bbox_inches="tight", dpi=110)
     WriteAtomically(Path(path), buffer.getvalue())
@@ -317,7 +327,7 @@ def WriteTracePlot(trace: KnnTrace, path: str | Path) -> None:
     axes[3].set_yticks(list(PHASE_LABELS), list(PHASE_LABELS.values()))
     axes[3].set_xlabel("policy tick (15 Hz)")
     axes[3].legend(fontsize=7)
-    _png(figure, path)
+    WritePng(figure, path)
 
 
 # Tactile frames at the same phase ----------------------------------------------------------------
@@ -382,4 +392,4 @@ def WritePhaseFrames(traces: list[KnnTrace], demo: Trajectory, demo_id: int,
                 ax.imshow(demos[tid].tactile[serial])
                 ax.set_xlabel(f"demo {tid} serial {serial} ({PHASE_LABELS.get(int(demos[tid].phase[serial]), '?')}); "
                               f"d_T {t.parts['tactile'][0]:.2f}", fontsize=7)
-    _png(figure, path)
+    WritePng(figure, path)

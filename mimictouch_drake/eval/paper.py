@@ -13,10 +13,17 @@ interrupted one resumes from what its own steps kept (rollout CSVs, checkpoints)
 3. `sources/<source>/`: demos from each source (`demos.collect.Collect`, until N usable), its
    Table 1 throughput (`collection.json`), a kNN library with the pipeline's encoders, and
    rollouts from the same seeds for every source;
-4. `ablation/`: `eval.ablation.RunAblation` (none / T / A / T+A) with the pipeline's encoders;
-5. `generalization/`: `eval.generalization.EvaluateGeneralization` with the rows open-loop (the
+4. `sources/<source>/rl/` (stage `sources_rl`): the residual trained on each teleoperated
+   source's kNN (`rl.training.TrainResidual`, the pipeline's budget, settings and reward) and
+   `sources/learning_curves.png`, the three sources' curves on one plot (the human one is the
+   pipeline's residual, `pipeline/rl/`: its library is of human demos);
+5. `ablation/`: `eval.ablation.RunAblation` (none / T / A / T+A) with the pipeline's encoders;
+6. `generalization/`: `eval.generalization.EvaluateGeneralization` with the rows open-loop (the
    first `openloop_demos` library demos, the setting's seeds split among them), kNN, kNN +
-   residual and the scripted insertion told the true pose; `manifest.json` names every CSV.
+   residual and the scripted insertion told the true pose; `manifest.json` names every CSV;
+7. `figures/`: `eval.paper_figures.WritePaperFigures` (the per-modality distances along a kNN
+   rollout, the offline and residual parts of the actions, tactile frames and spectrograms per
+   setting), from rollouts of its own.
 
 `PaperReport(CollectNumbers(out))` renders report.md from those files alone, so a second run
 renders the same tables. Every success cell is k/n with its 95% Wilson interval, recomputed from
@@ -45,7 +52,7 @@ if TYPE_CHECKING:
     from mimictouch_drake.backends.backend import Backend
     from mimictouch_drake.scenario import Scenario
 
-STAGES = ("pipeline", "mulsa", "sources", "ablation", "generalization")
+STAGES = ("pipeline", "mulsa", "sources", "sources_rl", "ablation", "generalization", "figures")
 SOURCES = ("human", "handguided", "spacemouse")
 SOURCE_LABELS = {"human": "Human (MimicTouch)", "handguided": "Hand-guided (kinesthetic)",
                  "spacemouse": "SpaceMouse (teleoperation)"}
@@ -61,12 +68,8 @@ PAPER_TABLE_1 = {"human": {"per_hour": 104.0, "share": 0.83, "success": (10, 25)
 PAPER_ABLATION = {"none": {"mse": 0.62, "success": (1, 25)}, "T": {"mse": 0.38, "success": (6, 25)},
                   "A": {"mse": 0.48, "success": (4, 25)}, "T+A": {"mse": 0.21, "success": (10, 25)}}
 
-# The figures of the paper this run does not make yet (named in the report, never faked).
-NOT_RUN = ("the per-source residual RL learning curves on one plot (issue 16, item 2)",
-           "the per-modality query-to-key distances along a rollout",
-           "action magnitudes offline vs residual as a plot (the pipeline gives the mean "
-           "magnitude as a number)",
-           "example tactile frames and spectrograms per setting")
+# The paper's RL fine-tuning figure: success after 2 hours of residual RL per source.
+PAPER_RL_2H = {"human": (22, 25), "handguided": (15, 25), "spacemouse": (8, 25)}
 
 # For the expected time, before anything of this run was measured: about 15 s of wall time per
 # rollout on this 2-core machine (docs/results.md), and the pipeline's own measurement of its
@@ -111,6 +114,18 @@ def _GeneralizationColumns(size: PaperSize):
     return tuple(c for c in COLUMNS if c.name in size.generalization_columns)
 
 
+def _ActionRollouts(size: PaperSize) -> int:
+    """kNN + residual rollouts traced for the action-magnitude figure (the paper: three)."""
+    return 3 if size.name == "full" else 1
+
+
+def _FigureSettings(size: PaperSize) -> list:
+    """(key, label, Setting) of the first setting of every simulated generalization column."""
+    return [(c.settings[0].key, f"{c.name} ({c.settings[0].label})" if c.settings[0].label
+             else c.name, c.settings[0])
+            for c in _GeneralizationColumns(size) if c.not_simulated is None]
+
+
 def RolloutCounts(size: PaperSize) -> dict[str, int]:
     """The rollouts (and RL evaluation episodes left out) each stage runs at this size."""
     from mimictouch_drake.eval.generalization import _Counts
@@ -120,7 +135,8 @@ def RolloutCounts(size: PaperSize) -> dict[str, int]:
     per_row = sum(_Counts(columns, size.generalization_n).values())
     return {"pipeline": 3 * (p.rollouts + 4 * p.shift_rollouts), "mulsa": p.rollouts,
             "sources": len(SOURCES) * size.source_rollouts,
-            "ablation": len(ABLATION) * size.ablation_rollouts, "generalization": 4 * per_row}
+            "ablation": len(ABLATION) * size.ablation_rollouts, "generalization": 4 * per_row,
+            "figures": 1 + len(_FigureSettings(size)) + _ActionRollouts(size)}
 
 
 def ExpectedSeconds(size: PaperSize, *, workers: int, rollout_s: float = ASSUMED_ROLLOUT_S,
@@ -135,11 +151,13 @@ def ExpectedSeconds(size: PaperSize, *, workers: int, rollout_s: float = ASSUMED
         (p.rl_episodes or 0) + p.rl_training.get("eval_episodes", 10) * 2) * rollout_s / w
     return {"pipeline": (p.representation + p.library + p.test) * demo_s + rl
             + counts["pipeline"] * rollout_s / w,
+            "sources_rl": (len(SOURCES) - 1) * rl,
             "mulsa": counts["mulsa"] * rollout_s / w + 60.0,
             "sources": len(SOURCES) * 2 * size.source_demos * demo_s
             + counts["sources"] * rollout_s / w,
             "ablation": counts["ablation"] * rollout_s / w,
-            "generalization": counts["generalization"] * rollout_s / w}
+            "generalization": counts["generalization"] * rollout_s / w,
+            "figures": counts["figures"] * rollout_s}  # serial: traced in this process
 
 
 def MeasuredRolloutSeconds(out: Path) -> float | None:
@@ -269,6 +287,28 @@ def _stage_sources(c: _Context) -> None:
                  csv_path=folder / "rollouts_knn.csv", backend=c.backend)
 
 
+def _stage_sources_rl(c: _Context) -> None:
+    from mimictouch_drake.eval.paper_figures import WriteSourceCurves
+    from mimictouch_drake.policies.knn.library import DemoLibrary
+    from mimictouch_drake.rl.training import TrainingConfig, TrainResidual
+
+    p = c.size.pipeline
+    curves = {"human": c.pipe / "rl" / "learning_curve.csv"}
+    for source in SOURCES[1:]:
+        folder = c.out / "sources" / source
+        library_path = folder / "library.npz"
+        if not library_path.exists():
+            continue  # no usable demo, no library: no curve (the report's Table 1 says why)
+        TrainResidual(AtRate(c.scenario, DemoLibrary.load(library_path).rate_hz),
+                      encoders=c.encoders, library=str(library_path),
+                      scenario_name=c.scenario_name, out=folder / "rl", episodes=p.rl_episodes,
+                      hours=p.rl_hours, config=TrainingConfig(seed=c.seed, **p.rl_training),
+                      reward=_pipeline.RL_REWARD, processes=c.processes, backend=c.backend)
+        curves[source] = folder / "rl" / "learning_curve.csv"
+    WriteSourceCurves({SOURCE_LABELS[s]: path for s, path in curves.items() if path.exists()},
+                      c.out / "sources" / "learning_curves.png")
+
+
 def _stage_ablation(c: _Context) -> None:
     from mimictouch_drake.eval.ablation import RunAblation
 
@@ -305,8 +345,26 @@ def _stage_generalization(c: _Context) -> None:
                  for policy, by_key in results.csv_paths.items()}}, indent=1).encode())
 
 
+def _stage_figures(c: _Context) -> None:
+    from mimictouch_drake.eval.paper_figures import WritePaperFigures
+    from mimictouch_drake.eval.rollouts import ReadOutcomesCsv
+    from mimictouch_drake.scenario import LoadScenario
+
+    settings = [(key, label, LoadScenario(filename=c.scenario_file,
+                                          scenario_name=s.scenario_name,
+                                          scenario_text=s.scenario_text))
+                for key, label, s in _FigureSettings(c.size)]
+    WritePaperFigures(c.scenario, scenario_name=c.scenario_name, out=c.out / "figures",
+                      library=c.library, encoders=c.encoders,
+                      demos=c.pipe / "demos" / "library.h5", residual=c.pipe / "rl",
+                      residual_outcomes=ReadOutcomesCsv(c.pipe / "rollouts_residual.csv"),
+                      settings=settings, seed=c.seed, action_rollouts=_ActionRollouts(c.size))
+
+
 _RUN = {"pipeline": _stage_pipeline, "mulsa": _stage_mulsa, "sources": _stage_sources,
-        "ablation": _stage_ablation, "generalization": _stage_generalization}
+        "sources_rl": _stage_sources_rl,
+        "ablation": _stage_ablation, "generalization": _stage_generalization,
+        "figures": _stage_figures}
 
 
 @dataclass
@@ -427,6 +485,8 @@ def CollectNumbers(out: Path | str) -> dict:
     gives None)."""
     import csv
 
+    from mimictouch_drake.eval.paper_figures import ReadCurve
+
     out = Path(out)
     pipe = out / "pipeline"
     run = _Json(out / "run.json") or {}
@@ -453,6 +513,12 @@ def CollectNumbers(out: Path | str) -> dict:
             sources[source] = {"collection": collection,
                                "success": _Cell(out / "sources" / source / "rollouts_knn.csv")}
     n["sources"] = sources or None
+    curves = {s: (pipe / "rl" if s == "human" else out / "sources" / s / "rl")
+              / "learning_curve.csv" for s in SOURCES}
+    n["sources_rl"] = None if "sources_rl" not in n["stages"] else {
+        "last": {s: ReadCurve(path)[-1] for s, path in curves.items()
+                 if path.exists() and ReadCurve(path)},
+        "figure": "sources/learning_curves.png"}
     ablation_csv = out / "ablation" / "ablation.csv"
     if ablation_csv.exists():
         with open(ablation_csv, newline="") as f:
@@ -462,6 +528,7 @@ def CollectNumbers(out: Path | str) -> dict:
     else:
         n["ablation"] = None
     n["generalization"] = _GeneralizationNumbers(out / "generalization")
+    n["figures"] = _Json(out / "figures" / "figures.json")
     return n
 
 
@@ -600,6 +667,24 @@ def PaperReport(n: Mapping) -> str:
             "attempt counted. Each source's kNN acts at its demonstrations' rate (the "
             "teleoperated ones record at 5 Hz, the human ones are aligned to 15 Hz) with the "
             "same time budget per rollout.", ""]
+    rl = n.get("sources_rl")
+    lines += ["### Residual RL per source (the paper's fine-tuning figure)", ""]
+    if rl is None:
+        lines += ["not run", ""]
+    else:
+        lines += ["| Source | Last evaluation of kNN + residual | after | kNN alone there | "
+                  "paper, after 2 h |", "|---|---|---|---|---|"]
+        for s in SOURCES:
+            r = rl["last"].get(s)
+            lines.append(
+                f"| {SOURCE_LABELS[s]} | " + ("not run (no library) | | |" if r is None else
+                f"{_Ours(_Summary(int(r['successes']), int(r['n'])))} | "
+                f"{r['wall_hours']:.2f} h, {int(r['episodes'])} episodes | "
+                f"{100 * r['knn_success_rate']:.0f}% |") + f" {_Paper(PAPER_RL_2H[s])} |")
+        lines += ["", "The human source's residual is the pipeline's (`pipeline/rl/`, its "
+                  "library of human demos); the teleoperated ones are trained the same way on "
+                  "their own kNN libraries (`sources/<source>/rl/`), all evaluated on the same "
+                  "held-out seeds.", "", f"![RL fine-tuning per source]({rl['figure']})", ""]
     # ablation
     ab = n.get("ablation")
     lines += ["## Modality ablation (trained encoders)", ""]
@@ -627,5 +712,10 @@ def PaperReport(n: Mapping) -> str:
         if g["not_run"]:
             lines.append(f"Columns not run at this size: {', '.join(g['not_run'])}.")
         lines.append("")
-    lines += ["## Not run", ""] + [f"- {x}: not run." for x in NOT_RUN] + [""]
+    lines += ["## Figures", ""]
+    figures = n.get("figures") or []
+    if not figures:
+        lines += ["not run", ""]
+    for f in figures:
+        lines += [f"{f['caption']}:", "", f"![{f['caption']}](figures/{f['file']})", ""]
     return "\n".join(lines)

@@ -20,7 +20,7 @@ import io
 import json
 import time
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -118,8 +118,9 @@ class RolloutRunner:
                            residual.GetMyContextFromRoot(self.episode.context))
                           if spec.kind == "residual" else None)
 
-    def Run(self, seed: int) -> RolloutOutcome:
-        """One episode from the start drawn with `seed`, judged by `success.EvaluateInsertion`."""
+    def Run(self, seed: int, *, on_step: Callable[[], None] | None = None) -> RolloutOutcome:
+        """One episode from the start drawn with `seed`, judged by `success.EvaluateInsertion`;
+        `on_step()`, when given, is called after each policy period (e.g. to read a port)."""
         episode = self.episode
         if not (self._fresh and episode.scenario.start.seed == seed):
             episode.Reset(seed)
@@ -131,8 +132,10 @@ class RolloutRunner:
                 serials.append(int(self._serials[0].Eval(self._serials[1])[0]))
             if self._residual is not None:
                 residuals.append(np.array(self._residual[0].Eval(self._residual[1])))
+            if on_step is not None:
+                on_step()
 
-        reading = self._serials is not None or self._residual is not None
+        reading = self._serials is not None or self._residual is not None or on_step is not None
         result = episode.run(on_step=read if reading else None)
         r = np.asarray(residuals).reshape(-1, 6)
         magnitudes = ((float(np.mean(np.linalg.norm(r[:, :3], axis=1))),
