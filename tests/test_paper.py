@@ -69,7 +69,7 @@ def test_the_report_puts_the_papers_numbers_beside_ours_with_intervals_and_p_val
     assert "![pipeline/rl/learning_curve.png](pipeline/rl/learning_curve.png)" in text
     assert (f"| Human (MimicTouch) | {SuccessCell(_summary(20, 25))} | 1.00 h, 300 episodes | "
             "40% | 22/25 (88%) |") in text
-    assert "| SpaceMouse (teleoperation) | not run (no library) | | | 8/25 (32%) |" in text
+    assert "| SpaceMouse (teleoperation) | not run | | | 8/25 (32%) |" in text
     assert "![RL fine-tuning per source](sources/learning_curves.png)" in text
     assert ("### Residual RL per source (the paper's fine-tuning figure)\n\nnot run"
             in PaperReport({**numbers, "sources_rl": None}))
@@ -146,7 +146,7 @@ def CheckReport(out: Path, size=QUICK) -> None:
     assert (f"kNN against MULSA: Fisher's p = "
             f"{FisherExactP(k['successes'], k['n'], m['successes'], m['n']):.3g}") in report
     # Table 1: usable/attempts from the collected file; success from each source's CSV
-    from mimictouch_drake.eval.paper import SOURCE_LABELS
+    from mimictouch_drake.eval.paper import SOURCE_LABELS, _RlSources
 
     for source in SOURCES:
         folder = out / "sources" / source
@@ -188,14 +188,15 @@ def CheckReport(out: Path, size=QUICK) -> None:
         rl = (pipe if source == "human" else out / "sources" / source) / "rl"
         line = next(x for x in report.splitlines()
                     if x.startswith(f"| {SOURCE_LABELS[source]} |") and " h, " in x
-                    or x.startswith(f"| {SOURCE_LABELS[source]} | not run (no library)"))
-        if (rl / "learning_curve.csv").exists():
+                    or x.startswith(f"| {SOURCE_LABELS[source]} | not run | | |"))
+        trained = source == "human" or source in _RlSources(size) and (
+            out / "sources" / source / "library.npz").exists()
+        assert (rl / "learning_curve.csv").exists() == trained, source
+        if trained:
             with open(rl / "learning_curve.csv", newline="") as f:
                 last = list(csv.DictReader(f))[-1]
             assert f"| {int(last['successes'])}/{int(last['n'])} (" in line
             assert f"{float(last['wall_hours']):.2f} h, {int(last['episodes'])} episodes" in line
-        else:
-            assert not (out / "sources" / source / "library.npz").exists()
     # the figures: each one listed is a PNG in the report, the action figure from the
     # pipeline's kNN + residual rollouts, the frames of every simulated column's first setting
     figures = json.loads((out / "figures" / "figures.json").read_text())

@@ -119,6 +119,12 @@ def _ActionRollouts(size: PaperSize) -> int:
     return 3 if size.name == "full" else 1
 
 
+def _RlSources(size: PaperSize) -> tuple[str, ...]:
+    """The sources whose kNN gets a residual of its own in `sources_rl` (the human one's is the
+    pipeline's); the quick size trains one, to show the stage runs."""
+    return SOURCES[1:] if size.name == "full" else SOURCES[1:2]
+
+
 def _FigureSettings(size: PaperSize) -> list:
     """(key, label, Setting) of the first setting of every simulated generalization column."""
     return [(c.settings[0].key, f"{c.name} ({c.settings[0].label})" if c.settings[0].label
@@ -151,7 +157,7 @@ def ExpectedSeconds(size: PaperSize, *, workers: int, rollout_s: float = ASSUMED
         (p.rl_episodes or 0) + p.rl_training.get("eval_episodes", 10) * 2) * rollout_s / w
     return {"pipeline": (p.representation + p.library + p.test) * demo_s + rl
             + counts["pipeline"] * rollout_s / w,
-            "sources_rl": (len(SOURCES) - 1) * rl,
+            "sources_rl": len(_RlSources(size)) * rl,
             "mulsa": counts["mulsa"] * rollout_s / w + 60.0,
             "sources": len(SOURCES) * 2 * size.source_demos * demo_s
             + counts["sources"] * rollout_s / w,
@@ -294,7 +300,7 @@ def _stage_sources_rl(c: _Context) -> None:
 
     p = c.size.pipeline
     curves = {"human": c.pipe / "rl" / "learning_curve.csv"}
-    for source in SOURCES[1:]:
+    for source in _RlSources(c.size):
         folder = c.out / "sources" / source
         library_path = folder / "library.npz"
         if not library_path.exists():
@@ -677,7 +683,7 @@ def PaperReport(n: Mapping) -> str:
         for s in SOURCES:
             r = rl["last"].get(s)
             lines.append(
-                f"| {SOURCE_LABELS[s]} | " + ("not run (no library) | | |" if r is None else
+                f"| {SOURCE_LABELS[s]} | " + ("not run | | |" if r is None else
                 f"{_Ours(_Summary(int(r['successes']), int(r['n'])))} | "
                 f"{r['wall_hours']:.2f} h, {int(r['episodes'])} episodes | "
                 f"{100 * r['knn_success_rate']:.0f}% |") + f" {_Paper(PAPER_RL_2H[s])} |")
