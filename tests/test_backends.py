@@ -191,6 +191,48 @@ def test_local_workers_end_soon_after_their_pool_s_owner_is_killed_outright(tmp_
     assert not (workers | server - {os.getpid()}) & _all_live(), "processes outlived the owner"
 
 
+_HALF_WRITTEN_SCRIPT = """
+import os, struct, sys, time
+
+
+def setup(payload, files):
+    return payload
+
+
+def job(state, k):
+    if k == 1:
+        time.sleep(120)
+    return k
+
+
+if __name__ == "__main__":
+    from mimictouch_drake.backends.local import LocalBackend
+
+    with LocalBackend().pool(setup, None, workers=2) as pool:
+        results = pool.results(job, range(2))
+        assert next(results) == (0, 0)
+        # What a worker killed while writing a large result leaves: a header promising 1 MB and
+        # ten bytes of it. The executor's manager thread starts reading it and waits for the rest.
+        writer = pool._executor._result_queue._writer
+        os.write(writer.fileno(), struct.pack("!i", 1_000_000) + bytes(10))
+        time.sleep(0.5)
+        results.close()  # the caller leaves early: the pool stops its workers
+    print("done", flush=True)
+"""
+
+
+@pytest.mark.slow
+def test_a_pool_stopped_while_a_result_is_half_written_still_lets_its_program_exit(tmp_path):
+    """Seen once in CI: the whole suite passed, then the interpreter waited forever at exit for
+    an executor's manager thread stuck reading half a message from a terminated worker."""
+    script = tmp_path / "half_written.py"
+    script.write_text(_HALF_WRITTEN_SCRIPT)
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         timeout=60)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.strip() == "done"
+
+
 def test_asking_for_ray_without_ray_installed_says_how_to_install_it(tmp_path, monkeypatch,
                                                                      capsys):
     from mimictouch_drake.backends.factory import MakeBackend

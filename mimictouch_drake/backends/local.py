@@ -125,6 +125,15 @@ class LocalPool(WorkerPool):
             p.join(timeout=5)
             if p.is_alive():
                 p.kill()
+                p.join(timeout=5)
+        # A worker killed while it wrote a large result leaves half a message in the result pipe,
+        # and the executor's manager thread then waits in recv() for the rest forever, so the
+        # program never exits (the interpreter joins that thread; seen once in a CI run). The
+        # workers are gone: closing this process's own write end, the last one, gives that read
+        # its end of file, and the thread ends as for a broken pool.
+        queue = getattr(executor, "_result_queue", None)
+        if queue is not None:
+            queue._writer.close()
         executor.shutdown(wait=False, cancel_futures=True)
 
     def results(self, run: Run, jobs: Sequence) -> Iterator[tuple[int, Any]]:

@@ -156,8 +156,7 @@ def WriteSettingFrames(trace: KnnTrace, label: str, path: str | Path) -> None:
 
 
 def WritePaperFigures(scenario: Scenario, *, scenario_name: str, out: Path | str, library: str,
-                      encoders: str,
-                      demos: Path | str, residual: Path | str,
+                      encoders: str, demos: Path | str, residual: Path | str,
                       residual_outcomes: Sequence[RolloutOutcome],
                       settings: Sequence[tuple[str, str, Scenario]], seed: int,
                       action_rollouts: int = 3) -> list[dict]:
