@@ -74,7 +74,7 @@ class TimeContrastive:
         self.optimizer.zero_grad()
         loss.backward()
         self.optimizer.step()
-        return float(loss)
+        return loss.item()
 
 
 def main() -> None:
