@@ -293,13 +293,18 @@ def _stage_sources(c: _Context) -> None:
                  csv_path=folder / "rollouts_knn.csv", backend=c.backend)
 
 
+def _CurvePath(out: Path, source: str) -> Path:
+    """The residual learning curve of `source`'s kNN: the pipeline's own for the human demos."""
+    rl = out / "pipeline" / "rl" if source == "human" else out / "sources" / source / "rl"
+    return rl / "learning_curve.csv"
+
+
 def _stage_sources_rl(c: _Context) -> None:
     from mimictouch_drake.eval.paper_figures import WriteSourceCurves
     from mimictouch_drake.policies.knn.library import DemoLibrary
     from mimictouch_drake.rl.training import TrainingConfig, TrainResidual
 
     p = c.size.pipeline
-    curves = {"human": c.pipe / "rl" / "learning_curve.csv"}
     for source in _RlSources(c.size):
         folder = c.out / "sources" / source
         library_path = folder / "library.npz"
@@ -310,8 +315,8 @@ def _stage_sources_rl(c: _Context) -> None:
                       scenario_name=c.scenario_name, out=folder / "rl", episodes=p.rl_episodes,
                       hours=p.rl_hours, config=TrainingConfig(seed=c.seed, **p.rl_training),
                       reward=_pipeline.RL_REWARD, processes=c.processes, backend=c.backend)
-        curves[source] = folder / "rl" / "learning_curve.csv"
-    WriteSourceCurves({SOURCE_LABELS[s]: path for s, path in curves.items() if path.exists()},
+    curves = {SOURCE_LABELS[s]: _CurvePath(c.out, s) for s in ("human",) + _RlSources(c.size)}
+    WriteSourceCurves({label: path for label, path in curves.items() if path.exists()},
                       c.out / "sources" / "learning_curves.png")
 
 
@@ -519,11 +524,9 @@ def CollectNumbers(out: Path | str) -> dict:
             sources[source] = {"collection": collection,
                                "success": _Cell(out / "sources" / source / "rollouts_knn.csv")}
     n["sources"] = sources or None
-    curves = {s: (pipe / "rl" if s == "human" else out / "sources" / s / "rl")
-              / "learning_curve.csv" for s in SOURCES}
+    curves = {s: ReadCurve(_CurvePath(out, s)) for s in SOURCES if _CurvePath(out, s).exists()}
     n["sources_rl"] = None if "sources_rl" not in n["stages"] else {
-        "last": {s: ReadCurve(path)[-1] for s, path in curves.items()
-                 if path.exists() and ReadCurve(path)},
+        "last": {s: rows[-1] for s, rows in curves.items() if rows},
         "figure": "sources/learning_curves.png"}
     ablation_csv = out / "ablation" / "ablation.csv"
     if ablation_csv.exists():
