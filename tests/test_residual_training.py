@@ -355,3 +355,22 @@ def test_a_residual_learns_to_reach_the_shifted_hole_the_scripted_insertion_miss
     print([o.reason for o in base.outcomes], [o.reason for o in learned.outcomes])
     assert base.successes == 0
     assert learned.successes >= HELD_OUT // 2
+
+
+def test_pink_exploration_noise_reaches_the_environment_as_held_corrections(scripted_env):
+    from mimictouch_drake.rl.collect import ActorParameters, RunEpisode, StochasticActor
+
+    actor = StochasticActor(obs_size=scripted_env.observation_space.shape[0], hidden=(8,))
+    with torch.no_grad():
+        actor.zero_last_layer()
+        actor.log_std.weight.zero_()
+        actor.log_std.bias.fill_(np.log(0.3))
+
+    def lag1(exponent):
+        e = RunEpisode(scripted_env, ActorParameters(actor, noise_exponent=exponent),
+                       start_seed=5, noise_seed=11, deterministic=False)
+        u = e["actions"] / np.std(e["actions"])
+        return float(np.mean(u[1:] * u[:-1]))
+
+    assert abs(lag1(0.0)) < 0.25  # SAC's white noise: each step on its own
+    assert lag1(1.0) > 0.4  # pink: the same seed's noise, held over several steps

@@ -21,7 +21,7 @@ def _train_residual(args: argparse.Namespace) -> int:
                                                "eval_episodes", "eval_every", "batch_size",
                                                "updates_per_step", "critic_burn_in_updates",
                                                "actor_learning_rate", "embedding_components",
-                                               "residual_pull")
+                                               "residual_pull", "exploration_noise_exponent")
                  if getattr(args, k) is not None}
     config = TrainingConfig(seed=args.seed, **overrides)
     if args.graphviz:
@@ -90,6 +90,9 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     tr.add_argument("--residual_pull", type=float,
                     help="weight of the actor's pull toward the zero residual, in returns "
                     "(default 0: SAC's own actor loss)")
+    tr.add_argument("--exploration_noise_exponent", type=float,
+                    help="spectral exponent of the training episodes' exploration noise: 0 "
+                    "SAC's white noise (default), 1 pink (held corrections; docs/residual.md)")
     tr.add_argument("--embedding_components", type=int,
                     help="observe each embedding as its first M whitened principal components "
                     "over the library (default: the full normalized embeddings)")

@@ -24,6 +24,7 @@ from torch import nn
 
 from mimictouch_drake.backends.shipping import SpecFiles, WithFiles
 from mimictouch_drake.policies.residual.actor import ResidualActor
+from mimictouch_drake.rl.noise import ColoredNoise
 
 if TYPE_CHECKING:
     from mimictouch_drake.backends.backend import Backend
@@ -48,20 +49,24 @@ class StochasticActor(ResidualActor):
         super().__init__(obs_size=obs_size, hidden=hidden)
         self.log_std = nn.Linear(self.hidden[-1], self.mu.out_features)
 
-    def sample(self, obs: ArrayLike, generator: torch.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """(u (6,), std of u (6,) by the delta method) for one observation."""
+    def sample(self, obs: ArrayLike, generator: torch.Generator,
+               eps: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(u (6,), std of u (6,) by the delta method) for one observation; `eps` the standard
+        normal noise of this step (None: drawn from `generator`, white)."""
         with torch.no_grad():
             latent = self.latent_pi(torch.as_tensor(np.asarray(obs, np.float32)[None]))
             mean = self.mu(latent)[0].double()
             std = torch.exp(torch.clamp(self.log_std(latent)[0], LOG_STD_MIN, LOG_STD_MAX)).double()
-            eps = torch.randn(mean.shape, generator=generator, dtype=torch.float64)
+            eps = (torch.randn(mean.shape, generator=generator, dtype=torch.float64)
+                   if eps is None else torch.as_tensor(np.asarray(eps, np.float64)))
             u = torch.tanh(mean + std * eps)
             std_u = std * (1.0 - torch.tanh(mean) ** 2)
         return u.numpy(), std_u.numpy()
 
 
-def ActorParameters(sb3_actor: nn.Module) -> dict:
-    """What a worker needs of a Stable-Baselines3 SAC actor: sizes and numpy weights."""
+def ActorParameters(sb3_actor: nn.Module, *, noise_exponent: float = 0.0) -> dict:
+    """What a worker needs of a Stable-Baselines3 SAC actor: sizes, numpy weights and the
+    spectral exponent of its exploration noise (0: SAC's white noise; `rl.noise`)."""
     linears = [m for m in sb3_actor.latent_pi if isinstance(m, nn.Linear)]
     state = {}
     for prefix, module in (("latent_pi.", sb3_actor.latent_pi), ("mu.", sb3_actor.mu),
@@ -69,7 +74,8 @@ def ActorParameters(sb3_actor: nn.Module) -> dict:
         for k, v in module.state_dict().items():
             state[prefix + k] = v.detach().cpu().numpy().copy()
     return {"obs_size": linears[0].in_features,
-            "hidden": tuple(m.out_features for m in linears), "state": state}
+            "hidden": tuple(m.out_features for m in linears), "state": state,
+            "noise_exponent": float(noise_exponent)}
 
 
 def _actor(params: dict) -> StochasticActor:
@@ -100,10 +106,14 @@ def MakeEnv(spec: EnvSpec) -> ResidualEnv:
 def RunEpisode(env: ResidualEnv, params: dict | None, *, start_seed: int, noise_seed: int,
                deterministic: bool) -> dict:
     """One episode: `params` None is the zero residual (the base policy alone); deterministic
-    uses the actor's mean. Returns observations (T + 1, D), actions (T, 6), rewards (T,),
+    uses the actor's mean; otherwise the exploration noise is white, or colored by the
+    parameters' `noise_exponent` (one sequence per episode from `noise_seed`). Returns observations (T + 1, D), actions (T, 6), rewards (T,),
     terminated, truncated, success, the mean |a_r| (translation m, rotation rad) and times."""
     actor = _actor(params) if params is not None else None
     generator = torch.Generator().manual_seed(int(noise_seed))
+    exponent = params.get("noise_exponent", 0.0) if params is not None else 0.0
+    noise = (ColoredNoise(generator, env.scenario.controller.max_actions, 6, exponent)
+             if actor is not None and not deterministic and exponent > 0 else None)
     start = time.perf_counter()
     obs, info = env.reset(seed=int(start_seed))
     observations, actions, rewards, residuals = [obs], [], [], []
@@ -115,7 +125,8 @@ def RunEpisode(env: ResidualEnv, params: dict | None, *, start_seed: int, noise_
         elif deterministic:
             u = actor.act(obs)
         else:
-            u, std_u = actor.sample(obs, generator)
+            u, std_u = actor.sample(obs, generator,
+                                    None if noise is None else noise[len(actions)])
             env.set_policy_std(std_u)
         obs, reward, terminated, truncated, step_info = env.step(u)
         observations.append(obs)

@@ -98,6 +98,9 @@ class TrainingConfig:
     # Each embedding observed as its first M whitened principal components over the library (or
     # the base's calibration rollout); None: the full normalized embeddings (observation.py).
     embedding_components: int | None = None
+    # The training episodes' exploration noise: its spectral exponent (power ~ 1 / f^exponent,
+    # `rl.noise`), 0 SAC's white noise, 1 pink: a correction held for a while gets tried.
+    exploration_noise_exponent: float = 0.0
 
     def __post_init__(self):
         self.validate()
@@ -128,6 +131,10 @@ class TrainingConfig:
                 isinstance(self.embedding_components, bool) or self.embedding_components < 1):
             raise ValueError("training.embedding_components: must be >= 1 or None, got "
                              f"{self.embedding_components}")
+        if not (math.isfinite(self.exploration_noise_exponent)
+                and 0 <= self.exploration_noise_exponent <= 2):
+            raise ValueError("training.exploration_noise_exponent: must be in [0, 2], got "
+                             f"{self.exploration_noise_exponent}")
         if not self.hidden or min(self.hidden) < 1:
             raise ValueError(f"training.hidden: expected layer sizes >= 1, got {self.hidden}")
 
@@ -365,6 +372,9 @@ def _settings(*, scenario_yaml: str, library: str | None, encoders_identity: str
 
 
 def _check_settings(path: Path, saved: dict, now: dict) -> None:
+    """A training setting added after the checkpoint was written counts as its default there."""
+    defaults = {f"training.{k}": v for k, v in asdict(TrainingConfig()).items()}
+    saved = {**{k: v for k, v in defaults.items() if k not in saved}, **saved}
     diffs = ConfigDifferences(saved, now)
     if diffs:
         raise ValueError(f"{path}: made with other settings ({'; '.join(diffs)}); use another "
@@ -604,7 +614,8 @@ def _Train(scenario: Scenario, *, encoders: str, out: str | Path, library: str |
             checkpoint()
         while budget_left():
             t0 = time.perf_counter()
-            params = ActorParameters(model.actor)
+            params = ActorParameters(model.actor,
+                                     noise_exponent=config.exploration_noise_exponent)
             first = counters["episodes"]
             jobs = [(params, config.training_start_seed(first + i),
                      config.training_start_seed(first + i), False)
