@@ -108,7 +108,8 @@ def RunEpisode(env: ResidualEnv, params: dict | None, *, start_seed: int, noise_
     """One episode: `params` None is the zero residual (the base policy alone); deterministic
     uses the actor's mean; otherwise the exploration noise is white, or colored by the
     parameters' `noise_exponent` (one sequence per episode from `noise_seed`). Returns
-    observations (T + 1, D), actions (T, 6), rewards (T,), terminated, truncated, success, the mean |a_r| (translation m, rotation rad) and times."""
+    observations (T + 1, D), actions (T, 6), rewards (T,), terminated, truncated, success, the
+    mean |a_r| (translation m, rotation rad) and times."""
     actor = _actor(params) if params is not None else None
     generator = torch.Generator().manual_seed(int(noise_seed))
     exponent = params.get("noise_exponent", 0.0) if params is not None else 0.0
