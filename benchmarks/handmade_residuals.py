@@ -12,7 +12,7 @@ so the figures are the same rollouts `mimictouch evaluate --policy residual` run
   hold K      damp, and the kNN's own rotation cancelled (up to the limit)
 
 Prints one JSON line per residual (successes, the failure reasons). Observation: the library's
-normalization (no whitened components).
+normalization (the full embeddings).
 
     python benchmarks/handmade_residuals.py --library runs/lib12/library.npz \\
         --encoders random-cpu-0 --residual push 0.9 --seed 100000 --n 25 --out probe/
@@ -35,7 +35,9 @@ from mimictouch_drake.policies.factory import LoadEncoders, PolicySpec
 from mimictouch_drake.policies.knn.library import DemoLibrary
 from mimictouch_drake.policies.residual.actor import RESIDUAL_LIMITS, ResidualActor
 from mimictouch_drake.policies.residual.file import FileSha256, SaveResidual
-from mimictouch_drake.policies.residual.observation import ACTION_SCALE, ObservationNormalizer
+from mimictouch_drake.actions import ACTION_SIZE
+from mimictouch_drake.policies.residual.observation import (ACTION_SCALE, POSE_SIZE,
+                                                             ObservationNormalizer)
 from mimictouch_drake.scenario import LoadScenario
 
 KINDS = ("zero", "push", "damp", "hold")
@@ -67,7 +69,8 @@ def HandmadeLaw(kind: str, gain: float, normalizer: ObservationNormalizer) -> tu
             raise ValueError(f"push: K must be in [0, 1) (tanh never reaches 1), got {gain}")
         b[2] = np.arctanh(-gain)
     elif kind in ("damp", "hold"):
-        pose = normalizer.tactile_dim + normalizer.audio_dim  # where the pose features start
+        # [embeddings (full or whitened), pose (6), a_o (6), a_prev (6)]: where the pose starts
+        pose = normalizer.size - POSE_SIZE - 2 * ACTION_SIZE
         a_o = pose + 6
         # The raw tilt is obs * divisor + centre; its world rotation vector R_ref t (small angles).
         M = normalizer.R_ref @ np.diag(normalizer.pose_divisor[3:])

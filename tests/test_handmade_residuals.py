@@ -19,12 +19,13 @@ handmade = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(handmade)
 
 
-def _normalizer() -> ObservationNormalizer:
+def _normalizer(whitened: bool = False) -> ObservationNormalizer:
     R_ref = RotationMatrix.MakeZRotation(0.7).multiply(RotationMatrix.MakeXRotation(np.pi)).matrix()
     return ObservationNormalizer(tactile_center=np.zeros(4), tactile_scale=2.0,
                                  audio_center=np.zeros(3), audio_scale=2.0, R_ref=R_ref,
                                  pose_center=[0.5, 0, 0.2, 0.01, -0.02, 0],
-                                 pose_divisor=[0.05] * 3 + [0.1] * 3)
+                                 pose_divisor=[0.05] * 3 + [0.1] * 3,
+                                 tactile_basis=np.eye(4)[:2] if whitened else None)
 
 
 def test_a_linear_law_goes_through_the_actor_exactly():
@@ -44,8 +45,9 @@ def test_push_is_the_same_downward_residual_from_every_observation():
         handmade.HandmadeLaw("shove", 0.5, n)
 
 
-def test_damp_rotates_a_tilted_end_effector_back_toward_the_reference():
-    n = _normalizer()
+@pytest.mark.parametrize("whitened", [False, True])
+def test_damp_rotates_a_tilted_end_effector_back_toward_the_reference(whitened):
+    n = _normalizer(whitened)
     actor = handmade.LinearActor(*handmade.HandmadeLaw("damp", 0.2, n))
     R_ref = RotationMatrix(n.R_ref)
     for axis in ([1, 0, 0], [0, 1, 0], [1, 1, 0]):
